@@ -1,0 +1,274 @@
+"""The bimanual UR5e gymnasium environment; tasks are small subclasses of :class:`Task`.
+
+One env owns the MuJoCo model, the renderers and the spaces (as gymnasium's
+``MujocoEnv`` does); a :class:`Task` contributes objects, a reset distribution, a success
+predicate and a scripted expert. Actions are 14 absolute joint-position targets (6 joints
+and a gripper command in [0 open, 1 closed] per arm, left arm first).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from . import gl  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from . import rig
+from .scene import build_scene
+
+CAMERAS = ("left_wrist", "right_wrist", "front")
+_MJ_CAMERA = {"left_wrist": "left/wrist_camera", "right_wrist": "right/wrist_camera", "front": "front"}
+
+
+@dataclass
+class RenderConfig:
+    """Image sizes of the three cameras; the wrist size is the one D-CODA augments."""
+
+    wrist_size: int = 128
+    front_size: int = 128
+
+
+class Task(abc.ABC):
+    """What differs between tasks: objects, reset distribution, success, expert."""
+
+    name: ClassVar[str]
+    description: ClassVar[str]
+    max_episode_steps: ClassVar[int] = 150
+    # Bodies whose contact with a gripper counts as "contact-rich" ground truth.
+    object_bodies: ClassVar[tuple[str, ...]] = ()
+
+    @abc.abstractmethod
+    def add_objects(self, spec: mujoco.MjSpec) -> None:
+        """Add the task's bodies to the scene before it is compiled."""
+
+    @abc.abstractmethod
+    def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
+        """Place objects (qpos / mocap) for a new episode."""
+
+    @abc.abstractmethod
+    def is_success(self, env: BimanualUR5eEnv) -> bool: ...
+
+    @abc.abstractmethod
+    def make_expert(self, env: BimanualUR5eEnv):
+        """A scripted expert with ``act(env) -> action`` for the current episode."""
+
+
+class BimanualUR5eEnv(gym.Env):
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+    control_hz: ClassVar[int] = 10
+
+    def __init__(
+        self,
+        task: Task,
+        render_mode: str | None = "rgb_array",
+        wrist_size: int = 128,
+        front_size: int = 128,
+        depth: bool = False,
+        render_images: bool = True,
+    ) -> None:
+        self.task = task
+        self.render_mode = render_mode
+        self.render_cfg = RenderConfig(wrist_size, front_size)
+        self.depth = depth
+        # Experts benchmarks and physics-only tests need no pixels: skipping them is ~10x faster.
+        self.render_images = render_images
+        spec = build_scene()
+        task.add_objects(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.n_substeps = round(1.0 / (self.control_hz * self.model.opt.timestep))
+        self.task_description = task.description
+
+        m = self.model
+        self.arm_qpos_adr = {
+            a: np.array([m.jnt_qposadr[m.joint(f"{a}/{j}_joint").id] for j in rig.JOINT_NAMES]) for a in rig.ARMS
+        }
+        self.arm_dof_adr = {
+            a: np.array([m.jnt_dofadr[m.joint(f"{a}/{j}_joint").id] for j in rig.JOINT_NAMES]) for a in rig.ARMS
+        }
+        self.driver_qpos_adr = {a: m.jnt_qposadr[m.joint(f"{a}/gripper_right_driver_joint").id] for a in rig.ARMS}
+        self.arm_act = {a: np.array([m.actuator(f"{a}/{j}").id for j in rig.JOINT_NAMES]) for a in rig.ARMS}
+        self.grip_act = {a: m.actuator(f"{a}/gripper_fingers_actuator").id for a in rig.ARMS}
+        self.pinch_site = {a: m.site(f"{a}/gripper_pinch").id for a in rig.ARMS}
+        self.flange_site = {a: m.site(f"{a}/attachment_site").id for a in rig.ARMS}
+        self.cam_id = {c: m.camera(_MJ_CAMERA[c]).id for c in CAMERAS}
+        self._gripper_bodies = {a: self._subtree_bodies(m.body(f"{a}/gripper_base_mount").id) for a in rig.ARMS}
+        self._object_bodies = {m.body(b).id for b in task.object_bodies}
+
+        lo = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 0], 0.0] for a in rig.ARMS])
+        hi = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 1], 1.0] for a in rig.ARMS])
+        self.action_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+        pix = {
+            c: spaces.Box(0, 255, (*(self._size(c),) * 2, 3), dtype=np.uint8) for c in CAMERAS
+        }
+        obs = {"pixels": spaces.Dict(pix), "agent_pos": spaces.Box(-np.inf, np.inf, (14,), dtype=np.float32)}
+        if depth:
+            obs["depth"] = spaces.Dict(
+                {c: spaces.Box(0, np.inf, (self._size(c), self._size(c), 1), dtype=np.float32) for c in CAMERAS[:2]}
+            )
+        self.observation_space = spaces.Dict(obs)
+        self._renderers: dict[int, mujoco.Renderer] = {}
+        self._last_action = self.home_action()
+        self._steps = 0
+
+    # ------------------------------------------------------------------ helpers
+    def _size(self, cam: str) -> int:
+        return self.render_cfg.front_size if cam == "front" else self.render_cfg.wrist_size
+
+    def _subtree_bodies(self, root: int) -> set[int]:
+        out = {root}
+        for b in range(self.model.nbody):
+            p = b
+            while p != 0:
+                if p == root:
+                    out.add(b)
+                    break
+                p = self.model.body_parentid[p]
+        return out
+
+    def _renderer(self, size: int) -> mujoco.Renderer:
+        if size not in self._renderers:
+            self._renderers[size] = gl.make_renderer(self.model, size, size)
+        return self._renderers[size]
+
+    def home_action(self) -> np.ndarray:
+        return np.concatenate([np.r_[rig.HOME_QPOS, 0.0] for _ in rig.ARMS]).astype(np.float32)
+
+    # ------------------------------------------------------------------ state
+    def joint_state(self) -> np.ndarray:
+        """``agent_pos``: 6 joint angles + gripper opening in [0, 1] per arm, left first."""
+        d = self.data
+        parts = []
+        for a in rig.ARMS:
+            grip = d.qpos[self.driver_qpos_adr[a]] / rig.GRIPPER_DRIVER_MAX
+            parts.append(np.r_[d.qpos[self.arm_qpos_adr[a]], np.clip(grip, 0.0, 1.0)])
+        return np.concatenate(parts).astype(np.float32)
+
+    def camera_pose(self, cam: str) -> np.ndarray:
+        """Camera-to-world 4x4 in OpenCV axes (see ``rig`` for the conventions)."""
+        i = self.cam_id[cam]
+        pose = np.eye(4)
+        pose[:3, :3] = self.data.cam_xmat[i].reshape(3, 3)
+        pose[:3, 3] = self.data.cam_xpos[i]
+        return pose @ rig.OPENGL_TO_OPENCV
+
+    def site_pose(self, site: int) -> np.ndarray:
+        pose = np.eye(4)
+        pose[:3, :3] = self.data.site_xmat[site].reshape(3, 3)
+        pose[:3, 3] = self.data.site_xpos[site]
+        return pose
+
+    def gripper_object_contact(self) -> dict[str, bool]:
+        """Ground truth for the contact decomposition: does each gripper touch a task object?"""
+        touch = {a: False for a in rig.ARMS}
+        m, d = self.model, self.data
+        for c in d.contact[: d.ncon]:
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            for a in rig.ARMS:
+                g = self._gripper_bodies[a]
+                if (b1 in g and b2 in self._object_bodies) or (b2 in g and b1 in self._object_bodies):
+                    touch[a] = True
+        return touch
+
+    def sim_state(self) -> np.ndarray:
+        """Full physics state (time, qpos, qvel, act, mocap): enough to re-render this frame."""
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        out = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, out, spec)
+        return out
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_forward(self.model, self.data)
+
+    def render_camera(self, cam: str, depth: bool = False) -> np.ndarray:
+        r = self._renderer(self._size(cam))
+        r.update_scene(self.data, camera=self.cam_id[cam])
+        if not depth:
+            return r.render()
+        r.enable_depth_rendering()
+        try:
+            return r.render()[..., None].astype(np.float32)
+        finally:
+            r.disable_depth_rendering()
+
+    def _obs(self) -> dict[str, Any]:
+        if self.render_images:
+            pix = {c: self.render_camera(c) for c in CAMERAS}
+        else:
+            pix = {c: np.zeros(self.observation_space["pixels"][c].shape, np.uint8) for c in CAMERAS}
+        obs: dict[str, Any] = {"pixels": pix, "agent_pos": self.joint_state()}
+        if self.depth:
+            obs["depth"] = {
+                c: self.render_camera(c, depth=True) if self.render_images else np.zeros((self._size(c),) * 2 + (1,), np.float32)
+                for c in CAMERAS[:2]
+            }
+        return obs
+
+    # ------------------------------------------------------------------ gym API
+    def _apply(self, action: np.ndarray) -> None:
+        for i, a in enumerate(rig.ARMS):
+            self.data.ctrl[self.arm_act[a]] = action[7 * i : 7 * i + 6]
+            self.data.ctrl[self.grip_act[a]] = float(np.clip(action[7 * i + 6], 0, 1)) * rig.GRIPPER_CTRL_MAX
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        for a in rig.ARMS:
+            self.data.qpos[self.arm_qpos_adr[a]] = rig.HOME_QPOS
+        self._last_action = self.home_action()
+        self._apply(self._last_action)
+        mujoco.mj_forward(self.model, self.data)
+        self.task.reset_objects(self, self.np_random)
+        mujoco.mj_forward(self.model, self.data)
+        for _ in range(50):  # let objects settle on the table before the first frame
+            mujoco.mj_step(self.model, self.data)
+        self._steps = 0
+        return self._obs(), self._info()
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64).reshape(14)
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action contains NaN/inf: {action}")
+        action = np.clip(action, self.action_space.low, self.action_space.high)
+        self._apply(action)
+        self._last_action = action.astype(np.float32)
+        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+        self._steps += 1
+        success = bool(self.task.is_success(self))
+        return self._obs(), float(success), success, False, self._info(success)
+
+    def _info(self, success: bool = False) -> dict[str, Any]:
+        return {"is_success": success, "contact": self.gripper_object_contact()}
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self.render_camera("front")
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+    # -------------------------------------------------------------- rig export
+    def rig_description(self) -> dict[str, Any]:
+        """The rig as data (base poses, camera mounts, intrinsics), measured from the compiled model."""
+        mujoco.mj_forward(self.model, self.data)
+        base, mount, ee = {}, {}, None
+        for a in rig.ARMS:
+            b = np.eye(4)
+            b[:3, :3] = self.data.xmat[self.model.body(f"{a}/base").id].reshape(3, 3)
+            b[:3, 3] = self.data.xpos[self.model.body(f"{a}/base").id]
+            flange = self.site_pose(self.flange_site[a])
+            base[a] = b.tolist()
+            mount[a] = (np.linalg.inv(flange) @ self.camera_pose(f"{a}_wrist")).tolist()
+            ee = (np.linalg.inv(flange) @ self.site_pose(self.pinch_site[a])).tolist()
+        intr = {c: rig.intrinsics(self._size(c), self._size(c), float(self.model.cam_fovy[self.cam_id[c]])) for c in CAMERAS}
+        return rig.RigDescription(base_pose=base, wrist_camera_mount=mount, end_effector_offset=ee, intrinsics=intr).to_dict()
