@@ -1,0 +1,47 @@
+"""``lerobot-dcoda <verb> [flags]``: one console script, one thin module per verb."""
+
+from __future__ import annotations
+
+import sys
+
+from .. import __version__
+
+VERBS = {
+    "record": ("lerobot_dcoda.cli.record", "record scripted-expert demos from the simulator as a LeRobotDataset"),
+    "info": ("lerobot_dcoda.cli.info", "describe a dataset, or list the simulator's tasks"),
+}
+
+
+def _usage() -> str:
+    lines = [f"lerobot-dcoda {__version__}: D-CODA augmentation for bimanual LeRobot datasets", "", "verbs:"]
+    lines += [f"  {verb:<12} {help_}" for verb, (_, help_) in VERBS.items()]
+    lines += ["", "Run `lerobot-dcoda <verb> --help` for a verb's flags (dashes or underscores, --config_path FILE)."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in {"-h", "--help", "help"}:
+        print(_usage())
+        return 0
+    if argv[0] == "--version":
+        print(__version__)
+        return 0
+    verb, rest = argv[0], argv[1:]
+    if verb not in VERBS:
+        print(f"Unknown verb {verb!r}.\n\n{_usage()}", file=sys.stderr)
+        return 2
+    import importlib
+
+    module = importlib.import_module(VERBS[verb][0])
+    try:
+        module.main(rest)
+    except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as err:
+        # Bad input: one clear line (what is wrong and how to fix it) instead of a traceback.
+        print(f"lerobot-dcoda {verb}: error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Datasets in (reading LeRobot datasets) and out (recording, writing, provenance)."""
