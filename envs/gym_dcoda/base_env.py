@@ -227,8 +227,8 @@ class BimanualUR5eEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
         self.task.reset_objects(self, self.np_random)
         mujoco.mj_forward(self.model, self.data)
-        for _ in range(50):  # let objects settle on the table before the first frame
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, nstep=50)  # let objects settle before the first frame
+        mujoco.mj_forward(self.model, self.data)
         self._steps = 0
         return self._obs(), self._info()
 
@@ -240,6 +240,9 @@ class BimanualUR5eEnv(gym.Env):
         self._apply(action)
         self._last_action = action.astype(np.float32)
         mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+        # mj_step leaves poses/contacts from *before* its last integration: recompute them so
+        # images, camera poses, contacts and qpos all describe the same instant.
+        mujoco.mj_forward(self.model, self.data)
         self._steps += 1
         success = bool(self.task.is_success(self))
         return self._obs(), float(success), success, False, self._info(success)

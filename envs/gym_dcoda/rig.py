@@ -37,9 +37,10 @@ TABLE_HEIGHT = 0.0
 BASE_POSITIONS = {"left": (0.0, -0.75, 0.0), "right": (0.0, 0.75, 0.0)}
 BASE_YAW = {"left": -math.pi / 2, "right": math.pi / 2}
 # "Ready" configuration (elbow up): pinch point 0.25 m from the table centre line and
-# 0.22 m above the table, gripper horizontal and pointing at the other arm. The same
+# 0.22 m above the table, gripper horizontal and pointing at the other arm, fingers opening
+# horizontally so the wrist camera sits above the gripper (image up = world up). The same
 # joint angles mirror for the right arm because its base is rotated by 180 degrees.
-HOME_QPOS = (-0.5808, -1.7861, 2.5051, -0.719, 0.99, 1.5708)
+HOME_QPOS = (-0.5808, -1.7861, 2.5051, -0.719, 0.99, 0.0)
 # The experts' IK stays within +-pi of home: no wrapped joints, no elbow flips.
 EXPERT_JOINT_WINDOW = 3.0
 
@@ -49,9 +50,9 @@ EXPERT_JOINT_WINDOW = 3.0
 WRIST_CAMERA_OFFSET = (-0.075, 0.0, 0.045)  # in the 2F-85 base frame (z = approach axis)
 WRIST_CAMERA_TILT_DEG = 20.0
 WRIST_FOVY_DEG = 65.0
-FRONT_CAMERA_POS = (1.05, 0.0, 0.75)
-FRONT_CAMERA_TARGET = (-0.05, 0.0, 0.1)
-FRONT_FOVY_DEG = 50.0
+FRONT_CAMERA_POS = (0.85, 0.0, 0.62)
+FRONT_CAMERA_TARGET = (-0.05, 0.0, 0.05)
+FRONT_FOVY_DEG = 55.0
 
 GRIPPER_CTRL_MAX = 255.0  # Robotiq 2F-85 actuator units; actions use 0 = open, 1 = closed
 GRIPPER_DRIVER_MAX = 0.8  # driver joint range (rad), observation.state maps it to [0, 1]

@@ -102,6 +102,7 @@ def build_scene() -> mujoco.MjSpec:
         ("wall_left", (0, -2.0, 0.5), (2.5, 0.02, 1.3)),
         ("wall_right", (0, 2.0, 0.5), (2.5, 0.02, 1.3)),
         ("wall_front", (2.6, 0, 0.5), (0.02, 2.5, 1.3)),
+        ("ceiling", (0.5, 0, 1.8), (2.5, 2.5, 0.02)),  # closed room: every depth pixel hits a surface
     ):
         world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size, material="wall", contype=0, conaffinity=0)
 

@@ -176,6 +176,16 @@ class ArmKinematics:
         flange = self.flange_poses(q)
         return {f: flange @ self.offsets[f] for f in frames}
 
+    def jacobian(self, q: ArrayLike, frame: str = "end_effector") -> Array:
+        """World-frame geometric Jacobian ``(N, 6, n)`` of ``frame`` (rows: linear then angular velocity),
+        columns in the profile's joint order."""
+        qc = torch.as_tensor(np.asarray(q, dtype=np.float64).reshape(-1, self.n)[:, self.perm])
+        with torch.no_grad():
+            j, _ = self._jac_and_pose(qc, torch.as_tensor(self.offsets[frame]))
+        j = j.numpy()[:, :, self.inv_perm]
+        r = self.base[:3, :3]
+        return np.concatenate([r @ j[:, :3], r @ j[:, 3:]], axis=1)
+
     # ---------------------------------------------------------------- IK
     def _jac_and_pose(self, qc: torch.Tensor, tool: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Base-frame geometric Jacobian and pose of ``flange @ tool``."""

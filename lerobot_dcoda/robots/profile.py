@@ -27,7 +27,7 @@ import numpy as np
 from .poses import as_pose
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
-ACTION_MODES = ("absolute",)
+ACTION_MODES = ("absolute", "delta")
 
 
 class ProfileError(ValueError):
@@ -94,7 +94,7 @@ class RobotProfile:
     # Dataset `robot_type` values this profile is chosen for.
     robot_types: list[str] = field(default_factory=list)
     description: str = ""
-    # "absolute": actions are absolute joint-position targets (the only mode D-CODA relabelling supports).
+    # "absolute": actions are absolute joint-position targets; "delta": joint targets minus the current state.
     action_mode: str = "absolute"
     gripper_open: float = 0.0
     gripper_closed: float = 1.0
@@ -176,9 +176,9 @@ class RobotProfile:
         where = f" (profile {self.name!r}" + (f", {self.source})" if self.source else ")")
         if self.action_mode not in ACTION_MODES:
             raise ProfileError(
-                f"action_mode {self.action_mode!r} is not supported{where}: D-CODA relabels absolute joint-position "
-                "targets only (the augmented frame keeps the original target, paper Sec. III-D). Convert delta "
-                "actions to absolute targets (action = state + delta) before augmenting."
+                f"action_mode {self.action_mode!r} is not supported{where}: D-CODA relabels joint-space actions, "
+                f"one of {ACTION_MODES} (absolute targets, or target minus current state; paper Sec. III-D). "
+                "Convert end-effector-space actions to joint targets before augmenting."
             )
         names = self.arm_names
         if len(set(names)) != len(names):

@@ -4,8 +4,19 @@ from __future__ import annotations
 
 from ..base_env import Task
 from .lift_ball import CoordinatedLiftBall
+from .lift_tray import CoordinatedLiftTray
+from .push_box import CoordinatedPushBox
+from .push_buttons import DualPushButtons
 
-TASKS: dict[str, type[Task]] = {t.name: t for t in (CoordinatedLiftBall,)}
+TASKS: dict[str, type[Task]] = {
+    t.name: t
+    for t in (
+        CoordinatedLiftBall,
+        CoordinatedLiftTray,
+        CoordinatedPushBox,
+        DualPushButtons,
+    )
+}
 
 
 def gym_name(task: str) -> str:

@@ -47,10 +47,10 @@ class CoordinatedLiftBall(Task):
 
     def make_expert(self, env: BimanualUR5eEnv) -> WaypointExpert:
         c = self.ball_pos(env)
-        # Grippers horizontal, facing each other along y; fingers open vertically so both
-        # fingertips of each gripper press the ball above and below its equator.
-        rot_l = frame_from_axes((0, 1, 0), (0, 0, 1))
-        rot_r = frame_from_axes((0, -1, 0), (0, 0, 1))
+        # Grippers horizontal, facing each other along y, as in the home pose (wrist camera on
+        # top); both open fingertips of each gripper press the ball at its equator.
+        rot_l = frame_from_axes((0, 1, 0), (-1, 0, 0))
+        rot_r = frame_from_axes((0, -1, 0), (1, 0, 0))
         z = RADIUS
         side = lambda d: ((c + (0, -d, 0)) * (1, 1, 0) + (0, 0, z), (c + (0, d, 0)) * (1, 1, 0) + (0, 0, z))  # noqa: E731
         pre_l, pre_r = side(RADIUS + 0.10)

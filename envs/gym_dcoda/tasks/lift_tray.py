@@ -47,7 +47,7 @@ class CoordinatedLiftTray(Task):
 
     name = "coordinated_lift_tray"
     description = "Lift the tray with the item on it using both arms."
-    max_episode_steps = 120
+    max_episode_steps = 100
     object_bodies = ("tray", "tray_item")
     spawn_low = np.array([-0.084, -0.056])
     spawn_high = np.array([0.084, 0.056])
@@ -75,12 +75,20 @@ class CoordinatedLiftTray(Task):
             arm_half = (HANDLE_Y - py) / 2
             for sx in (-1, 1):
                 tray.add_geom(
-                    type=box, size=(0.005, arm_half, 0.005), pos=(sx * (HANDLE_HALF_LEN - 0.005), sy * (py + arm_half), HANDLE_Z),
-                    mass=0.005, material="tray_handle",
+                    type=box,
+                    size=(0.005, arm_half, 0.005),
+                    pos=(sx * (HANDLE_HALF_LEN - 0.005), sy * (py + arm_half), HANDLE_Z),
+                    mass=0.005,
+                    material="tray_handle",
                 )
             tray.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=(HANDLE_R, HANDLE_HALF_LEN, 0), pos=(0, sy * HANDLE_Y, HANDLE_Z),
-                quat=(np.sqrt(0.5), 0, np.sqrt(0.5), 0), mass=0.01, material="tray_handle", friction=(1.5, 0.02, 0.002),
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                size=(HANDLE_R, HANDLE_HALF_LEN, 0),
+                pos=(0, sy * HANDLE_Y, HANDLE_Z),
+                quat=(np.sqrt(0.5), 0, np.sqrt(0.5), 0),
+                mass=0.01,
+                material="tray_handle",
+                friction=(1.5, 0.02, 0.002),
                 condim=4,
             )
         item = spec.worldbody.add_body(name="tray_item", pos=(0, 0, 2 * pz + ITEM_HALF))

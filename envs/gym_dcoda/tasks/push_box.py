@@ -26,7 +26,7 @@ BOX_HALF = (0.05, 0.15, 0.04)
 TARGET_HALF = (0.08, 0.19)  # a little larger than the box footprint
 MAX_YAW_DEG = 4.0
 PUSH_Y = 0.10  # contact points along the front face, from the box centre
-PUSH_Z = 0.035  # pinch height while pushing: below the box's top, fingertips clear of the table
+PUSH_Z = 0.05  # pinch height while pushing: the closed fingertips reach ~2 cm lower, still clear of the table
 SIDES = (("left", -1), ("right", 1))  # each arm pushes the end of the box on its own side
 FINGER_OFFSET = 0.016  # pinch point to the fingers' front surface (2F-85 pads, closed)
 
@@ -36,7 +36,7 @@ class CoordinatedPushBox(Task):
 
     name = "coordinated_push_box"
     description = "Push the box into the green target area with both arms."
-    max_episode_steps = 120
+    max_episode_steps = 110
     object_bodies = ("push_box",)
     box_low = np.array([0.0, -0.072])
     box_high = np.array([0.10, 0.072])
@@ -48,7 +48,9 @@ class CoordinatedPushBox(Task):
         add_target_area(spec, "push_target", TARGET_HALF, (0.1, 0.75, 0.2, 1))
         box = spec.worldbody.add_body(name="push_box", pos=(0, 0, BOX_HALF[2]))
         box.add_freejoint(name="push_box_joint")
-        box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=BOX_HALF, mass=0.4, material="push_box", friction=(0.8, 0.01, 0.001))
+        box.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX, size=BOX_HALF, mass=0.4, material="push_box", friction=(0.8, 0.01, 0.001)
+        )
 
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
         xy = rng.uniform(self.box_low, self.box_high)
@@ -69,7 +71,9 @@ class CoordinatedPushBox(Task):
 
     def is_success(self, env: BimanualUR5eEnv) -> bool:
         p, r = self.box_pose(env)
-        corners = p[:2] + np.array([[sx * BOX_HALF[0], sy * BOX_HALF[1]] for sx in (-1, 1) for sy in (-1, 1)]) @ r[:2, :2].T
+        corners = (
+            p[:2] + np.array([[sx * BOX_HALF[0], sy * BOX_HALF[1]] for sx in (-1, 1) for sy in (-1, 1)]) @ r[:2, :2].T
+        )
         off = np.abs(corners - self.target_pos(env)[:2])
         return bool(np.all(off < TARGET_HALF))
 

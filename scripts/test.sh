@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The test suite, offline (no Hub access: anything that tries to download fails fast).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+.venv/bin/ruff check .
+.venv/bin/python -m pytest -m "not slow" -q "$@"
