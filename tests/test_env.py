@@ -116,3 +116,14 @@ def test_nan_action_is_rejected():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="NaN"):
         env.step(np.full(14, np.nan))
+
+
+def test_single_pass_rgbd_matches_mujoco_renderer():
+    """The one-rasterisation RGB-D path must equal mujoco.Renderer's separate RGB and depth passes."""
+    env = gym_dcoda.make_env("coordinated_lift_ball", depth=True)
+    obs, _ = env.reset(seed=2)
+    for cam in ("left_wrist", "right_wrist"):
+        np.testing.assert_array_equal(obs["pixels"][cam], env.render_camera(cam))
+        ref = env.render_camera(cam, depth=True)
+        np.testing.assert_allclose(obs["depth"][cam], ref, rtol=2e-3, atol=1e-3)
+    env.close()

@@ -76,8 +76,20 @@ def test_existing_root_is_refused_then_resumed(lift_ball_dataset, tmp_path):
 def test_cli_record_without_depth_and_as_images(tmp_path, capsys):
     root = tmp_path / "imgs"
     rc = main(
-        ["record", "--num-episodes", "1", "--repo-id", "local/imgs", "--root", str(root), "--no-depth",
-         "--video=false", "--sim-ground-truth=false", "--wrist-size", "64"]
+        [
+            "record",
+            "--num-episodes",
+            "1",
+            "--repo-id",
+            "local/imgs",
+            "--root",
+            str(root),
+            "--no-depth",
+            "--video=false",
+            "--sim-ground-truth=false",
+            "--wrist-size",
+            "64",
+        ]
     )
     assert rc == 0
     out = capsys.readouterr().out

@@ -2,22 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
+import gym_dcoda
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-
-import gym_dcoda
 from gym_dcoda.base_env import BimanualUR5eEnv
 from gym_dcoda.tasks.push_buttons import TRAVEL
+from gymnasium.utils.env_checker import check_env
 
 NAMES = ("coordinated_lift_tray", "coordinated_push_box", "dual_push_buttons")
 SEEDS = (0, 17, 42)
 
 
 @pytest.fixture(scope="module", params=NAMES)
-def env(request) -> BimanualUR5eEnv:
+def env(request) -> Iterator[BimanualUR5eEnv]:
     # physics only: the experts and predicates need no pixels
     e = gym_dcoda.make_env(request.param, render_images=False)
     yield e
@@ -73,9 +74,20 @@ def test_reset_is_deterministic_under_a_seed(env):
     assert not np.array_equal(a, b)
 
 
+def test_sim_state_round_trip_restores_the_layout(env):
+    # target areas and button housings are mocap bodies: the stored state must carry them
+    env.reset(seed=3)
+    state, mocap = env.sim_state(), env.data.mocap_pos.copy()
+    env.reset(seed=4)
+    env.set_sim_state(state)
+    np.testing.assert_array_equal(env.data.mocap_pos, mocap)
+    np.testing.assert_array_equal(env.sim_state(), state)
+
+
+@pytest.mark.parametrize("depth", [False, True])
 @pytest.mark.parametrize("name", NAMES)
-def test_check_env_passes(name):
-    env = gym.make(f"gym_dcoda/{gym_dcoda.gym_name(name)}", depth=True, wrist_size=32, front_size=32)
+def test_check_env_passes(name, depth):
+    env = gym.make(f"gym_dcoda/{gym_dcoda.gym_name(name)}", depth=depth, wrist_size=32, front_size=32)
     check_env(env.unwrapped)
     env.close()
 

@@ -26,16 +26,30 @@ MIN_FACES = 400
 
 
 def simplify(src: Path, dst: Path) -> tuple[int, int]:
-    mesh = trimesh.load(src, force="mesh", process=True)  # process=True merges vertices
+    mesh = trimesh.load(src, force="mesh", process=True)
+    # OBJ files repeat a vertex per face corner (own normal/uv); unmerged, the decimator sees a
+    # triangle soup and collapses surfaces. Merge by position only.
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
     faces_in = len(mesh.faces)
+    area_in = mesh.area
     target = max(MIN_FACES, int(faces_in * KEEP_FRACTION))
     if faces_in > target:
-        verts, faces = fast_simplification.simplify(
-            np.asarray(mesh.vertices, dtype=np.float32),
-            np.asarray(mesh.faces, dtype=np.int64),
-            target_reduction=1.0 - target / faces_in,
-        )
-        mesh = trimesh.Trimesh(verts, faces, process=True)
+        # Aggressive decimation collapses a few thin parts; back off (lower aggression), and
+        # keep the full mesh if even that loses more than 10% of the surface.
+        for agg in (7, 3, 1):
+            verts, faces = fast_simplification.simplify(
+                np.asarray(mesh.vertices, dtype=np.float32),
+                np.asarray(mesh.faces, dtype=np.int64),
+                target_reduction=1.0 - target / faces_in,
+                agg=agg,
+            )
+            candidate = trimesh.Trimesh(verts, faces, process=True)
+            if 0.9 < candidate.area / area_in < 1.1:
+                mesh = candidate
+                break
+    # Decimation can flip triangles; MuJoCo culls back faces, so a flipped triangle is a hole.
+    trimesh.repair.fix_winding(mesh)
+    trimesh.repair.fix_normals(mesh)
     dst.parent.mkdir(parents=True, exist_ok=True)
     mesh.export(dst, file_type="stl")
     return faces_in, len(mesh.faces)

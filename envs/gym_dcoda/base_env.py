@@ -12,18 +12,24 @@ import abc
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from . import gl  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from . import rig
+from . import (
+    gl,  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+    rig,
+)
 from .scene import build_scene
 
 CAMERAS = ("left_wrist", "right_wrist", "front")
 _MJ_CAMERA = {"left_wrist": "left/wrist_camera", "right_wrist": "right/wrist_camera", "front": "front"}
+# mjSTATE_FULLPHYSICS alone leaves out mocap bodies (target areas, button housings): add them, so a
+# stored state re-renders the frame. Same size as before for tasks without mocap bodies.
+_SIM_STATE = (
+    mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+)
 
 
 @dataclass
@@ -104,9 +110,7 @@ class BimanualUR5eEnv(gym.Env):
         lo = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 0], 0.0] for a in rig.ARMS])
         hi = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 1], 1.0] for a in rig.ARMS])
         self.action_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
-        pix = {
-            c: spaces.Box(0, 255, (*(self._size(c),) * 2, 3), dtype=np.uint8) for c in CAMERAS
-        }
+        pix = {c: spaces.Box(0, 255, (*(self._size(c),) * 2, 3), dtype=np.uint8) for c in CAMERAS}
         obs = {"pixels": spaces.Dict(pix), "agent_pos": spaces.Box(-np.inf, np.inf, (14,), dtype=np.float32)}
         if depth:
             obs["depth"] = spaces.Dict(
@@ -178,13 +182,13 @@ class BimanualUR5eEnv(gym.Env):
 
     def sim_state(self) -> np.ndarray:
         """Full physics state (time, qpos, qvel, act, mocap): enough to re-render this frame."""
-        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        spec = _SIM_STATE
         out = np.empty(mujoco.mj_stateSize(self.model, spec))
         mujoco.mj_getState(self.model, self.data, out, spec)
         return out
 
     def set_sim_state(self, state: np.ndarray) -> None:
-        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), _SIM_STATE)
         mujoco.mj_forward(self.model, self.data)
 
     def render_camera(self, cam: str, depth: bool = False) -> np.ndarray:
@@ -198,17 +202,44 @@ class BimanualUR5eEnv(gym.Env):
         finally:
             r.disable_depth_rendering()
 
+    def render_rgbd(self, cam: str) -> tuple[np.ndarray, np.ndarray]:
+        """RGB and metric depth from ONE rasterisation (``mujoco.Renderer`` draws the scene twice).
+
+        Reading colour and depth buffers of the same frame halves the cost of the wrist
+        RGB-D views on CPU rendering; the depth conversion mirrors ``mujoco.Renderer``'s
+        reverse-Z formula.
+        """
+        r = self._renderer(self._size(cam))
+        r.update_scene(self.data, camera=self.cam_id[cam])
+        if r._gl_context:
+            r._gl_context.make_current()
+        h, w = r.height, r.width
+        rgb = np.empty((h, w, 3), np.uint8)
+        z = np.empty((h, w), np.float32)
+        mujoco.mjr_render(r._rect, r.scene, r._mjr_context)
+        mujoco.mjr_readPixels(rgb, z, r._rect, r._mjr_context)
+        extent = self.model.stat.extent
+        near = np.float32(self.model.vis.map.znear * extent)
+        far = np.float32(self.model.vis.map.zfar * extent)
+        c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
+        d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
+        depth = (d / (z.astype(np.float64) + c)).astype(np.float32)
+        return np.ascontiguousarray(rgb[::-1]), np.ascontiguousarray(depth[::-1, :, None])
+
     def _obs(self) -> dict[str, Any]:
-        if self.render_images:
-            pix = {c: self.render_camera(c) for c in CAMERAS}
-        else:
-            pix = {c: np.zeros(self.observation_space["pixels"][c].shape, np.uint8) for c in CAMERAS}
-        obs: dict[str, Any] = {"pixels": pix, "agent_pos": self.joint_state()}
+        obs: dict[str, Any] = {"pixels": {}, "agent_pos": self.joint_state()}
         if self.depth:
-            obs["depth"] = {
-                c: self.render_camera(c, depth=True) if self.render_images else np.zeros((self._size(c),) * 2 + (1,), np.float32)
-                for c in CAMERAS[:2]
-            }
+            obs["depth"] = {}
+        for c in CAMERAS:
+            size = self._size(c)
+            if not self.render_images:
+                obs["pixels"][c] = np.zeros((size, size, 3), np.uint8)
+                if self.depth and c != "front":
+                    obs["depth"][c] = np.zeros((size, size, 1), np.float32)
+            elif self.depth and c != "front":
+                obs["pixels"][c], obs["depth"][c] = self.render_rgbd(c)
+            else:
+                obs["pixels"][c] = self.render_camera(c)
         return obs
 
     # ------------------------------------------------------------------ gym API
@@ -273,5 +304,9 @@ class BimanualUR5eEnv(gym.Env):
             base[a] = b.tolist()
             mount[a] = (np.linalg.inv(flange) @ self.camera_pose(f"{a}_wrist")).tolist()
             ee = (np.linalg.inv(flange) @ self.site_pose(self.pinch_site[a])).tolist()
-        intr = {c: rig.intrinsics(self._size(c), self._size(c), float(self.model.cam_fovy[self.cam_id[c]])) for c in CAMERAS}
-        return rig.RigDescription(base_pose=base, wrist_camera_mount=mount, end_effector_offset=ee, intrinsics=intr).to_dict()
+        intr = {
+            c: rig.intrinsics(self._size(c), self._size(c), float(self.model.cam_fovy[self.cam_id[c]])) for c in CAMERAS
+        }
+        return rig.RigDescription(
+            base_pose=base, wrist_camera_mount=mount, end_effector_offset=ee, intrinsics=intr
+        ).to_dict()

@@ -50,9 +50,9 @@ EXPERT_JOINT_WINDOW = 3.0
 WRIST_CAMERA_OFFSET = (-0.075, 0.0, 0.045)  # in the 2F-85 base frame (z = approach axis)
 WRIST_CAMERA_TILT_DEG = 20.0
 WRIST_FOVY_DEG = 65.0
-FRONT_CAMERA_POS = (0.85, 0.0, 0.62)
-FRONT_CAMERA_TARGET = (-0.05, 0.0, 0.05)
-FRONT_FOVY_DEG = 55.0
+FRONT_CAMERA_POS = (1.0, 0.0, 0.85)
+FRONT_CAMERA_TARGET = (-0.1, 0.0, 0.05)
+FRONT_FOVY_DEG = 62.0
 
 GRIPPER_CTRL_MAX = 255.0  # Robotiq 2F-85 actuator units; actions use 0 = open, 1 = closed
 GRIPPER_DRIVER_MAX = 0.8  # driver joint range (rad), observation.state maps it to [0, 1]

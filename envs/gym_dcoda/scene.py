@@ -85,16 +85,26 @@ def build_scene() -> mujoco.MjSpec:
     _material(spec, "table_leg", None, rgba=(0.25, 0.22, 0.2, 1))
 
     world = spec.worldbody
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(3, 3, 0.1), pos=(0, 0, -0.75), material="floor")
     world.add_geom(
-        name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=(0.5, 0.95, 0.025), pos=(0, 0, -0.025), material="table",
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(3, 3, 0.1), pos=(0, 0, -0.75), material="floor"
+    )
+    world.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=(0.5, 0.95, 0.025),
+        pos=(0, 0, -0.025),
+        material="table",
         friction=(1.0, 0.005, 0.0001),
     )
     for sx in (-1, 1):
         for sy in (-1, 1):
             world.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_BOX, size=(0.03, 0.03, 0.36), pos=(0.45 * sx, 0.9 * sy, -0.41),
-                material="table_leg", contype=0, conaffinity=0,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=(0.03, 0.03, 0.36),
+                pos=(0.45 * sx, 0.9 * sy, -0.41),
+                material="table_leg",
+                contype=0,
+                conaffinity=0,
             )
     # Walls behind and beside the table so wrist views of the horizon are textured, not black.
     for name, pos, size in (
@@ -104,13 +114,20 @@ def build_scene() -> mujoco.MjSpec:
         ("wall_front", (2.6, 0, 0.5), (0.02, 2.5, 1.3)),
         ("ceiling", (0.5, 0, 1.8), (2.5, 2.5, 0.02)),  # closed room: every depth pixel hits a surface
     ):
-        world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size, material="wall", contype=0, conaffinity=0)
+        world.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size, material="wall", contype=0, conaffinity=0
+        )
 
     # Fixed world lights, no shadows (shadow maps are the single largest render cost on CPU).
     for i, (pos, diffuse) in enumerate((((0.8, -0.7, 2.2), 0.6), ((0.8, 0.7, 2.2), 0.5), ((-1.2, 0.0, 2.0), 0.45))):
         world.add_light(
-            name=f"light{i}", pos=pos, dir=-np.asarray(pos) / np.linalg.norm(pos), diffuse=(diffuse,) * 3,
-            specular=(0.1, 0.1, 0.1), castshadow=False, ambient=(0.3, 0.3, 0.3) if i == 0 else (0, 0, 0),
+            name=f"light{i}",
+            pos=pos,
+            dir=-np.asarray(pos) / np.linalg.norm(pos),
+            diffuse=(diffuse,) * 3,
+            specular=(0.1, 0.1, 0.1),
+            castshadow=False,
+            ambient=(0.3, 0.3, 0.3) if i == 0 else (0, 0, 0),
         )
 
     eye = np.asarray(rig.FRONT_CAMERA_POS)
@@ -132,7 +149,11 @@ def add_target_area(spec: mujoco.MjSpec, name: str, size: tuple[float, float], r
     """A flat, non-colliding coloured patch on the table (mocap, so reset can move it)."""
     body = spec.worldbody.add_body(name=name, mocap=True, pos=(0, 0, 0.0005))
     body.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_BOX, size=(size[0], size[1], 0.0005), rgba=rgba, contype=0, conaffinity=0,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=(size[0], size[1], 0.0005),
+        rgba=rgba,
+        contype=0,
+        conaffinity=0,
     )
     return body
 

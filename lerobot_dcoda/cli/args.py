@@ -9,11 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import typing
-from typing import TypeVar
-
 import draccus
-
-T = TypeVar("T")
 
 
 def _bool_fields(cls: type) -> set[str]:
@@ -43,7 +39,7 @@ def normalize_args(cls: type, argv: list[str]) -> list[str]:
     return out
 
 
-def parse(cls: type[T], argv: list[str], prog: str) -> T:
+def parse[T](cls: type[T], argv: list[str], prog: str) -> T:
     """Parse ``argv`` into ``cls``; ``--config_path FILE`` (YAML/JSON) provides defaults."""
     args = normalize_args(cls, argv)
     config_path = None

@@ -45,8 +45,9 @@ def run_episode(env, seed: int, task_text: str, depth: bool, sim_truth: bool) ->
 
 def record(cfg: RecordConfig) -> Path:
     """Write (or extend, with ``resume``) a dataset of ``cfg.num_episodes`` expert demonstrations."""
-    import gym_dcoda
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    import gym_dcoda
 
     task_cls = gym_dcoda.get_task(cfg.task)  # unknown task -> ValueError listing the tasks
     root = Path(cfg.root) if cfg.root else default_root(cfg.repo_id)
@@ -71,12 +72,22 @@ def record(cfg: RecordConfig) -> Path:
         if meta["config"]["task"] != cfg.task:
             raise ValueError(f"{root} holds task {meta['config']['task']!r}, not {cfg.task!r}; cannot resume it.")
         dataset = LeRobotDataset.resume(cfg.repo_id, root=root)
-        if dataset.meta.features.keys() != features.keys() | {"timestamp", "frame_index", "episode_index", "index", "task_index"}:
+        if dataset.meta.features.keys() != features.keys() | {
+            "timestamp",
+            "frame_index",
+            "episode_index",
+            "index",
+            "task_index",
+        }:
             raise ValueError(f"{root} was recorded with other features (depth / sim truth flags); cannot resume it.")
     else:
         meta = {"config": asdict(cfg), "episodes": [], "attempts": []}
         dataset = LeRobotDataset.create(
-            cfg.repo_id, fps=env.control_hz, features=features, root=root, robot_type="dcoda_bimanual_ur5e",
+            cfg.repo_id,
+            fps=env.control_hz,
+            features=features,
+            root=root,
+            robot_type="dcoda_bimanual_ur5e",
             use_videos=cfg.video,
         )
         (root / RIG_META).write_text(json.dumps(env.rig_description(), indent=2))
@@ -95,10 +106,15 @@ def record(cfg: RecordConfig) -> Path:
                 for f in frames:
                     dataset.add_frame(f)
                 dataset.save_episode()
-                meta["episodes"].append({"episode_index": dataset.meta.total_episodes - 1, "seed": seed, "success": success})
+                meta["episodes"].append(
+                    {"episode_index": dataset.meta.total_episodes - 1, "seed": seed, "success": success}
+                )
                 kept += 1
                 bar.update(1)
-            bar.set_postfix(attempts=attempts, success_rate=f"{sum(a['success'] for a in meta['attempts']) / len(meta['attempts']):.2f}")
+            bar.set_postfix(
+                attempts=attempts,
+                success_rate=f"{sum(a['success'] for a in meta['attempts']) / len(meta['attempts']):.2f}",
+            )
             (root / RECORD_META).write_text(json.dumps(meta, indent=2))
     finally:
         bar.close()

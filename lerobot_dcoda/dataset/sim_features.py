@@ -56,7 +56,9 @@ def sim_features(
 
 def frame_from_env(env, obs: dict, action: np.ndarray, task: str, depth: bool, sim_truth: bool) -> dict[str, Any]:
     """One LeRobot frame: the observation *before* ``action`` was applied, and that action."""
-    frame: dict[str, Any] = {f"observation.images.{c}": obs["pixels"][c] for c in ("left_wrist", "right_wrist", "front")}
+    frame: dict[str, Any] = {
+        f"observation.images.{c}": obs["pixels"][c] for c in ("left_wrist", "right_wrist", "front")
+    }
     if depth:
         for cam in WRISTS:
             frame[depth_key(cam)] = obs["depth"][cam]

@@ -72,7 +72,9 @@ class DcodaEnvConfig(EnvConfig):
         gym_dcoda.get_task(self.task or "")  # unknown task -> error listing the tasks
         fns = [partial(_make_one, self.gym_id, self.gym_kwargs) for _ in range(n_envs)]
         if use_async_envs and n_envs > 1:
-            vec = gym.vector.AsyncVectorEnv(fns, context="forkserver", autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+            vec = gym.vector.AsyncVectorEnv(
+                fns, context="forkserver", autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+            )
         else:
             vec = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
         return {self.type: {0: vec}}

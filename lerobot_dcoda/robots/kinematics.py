@@ -12,8 +12,10 @@ wrapped by 2 pi), so neighbouring frames never flip elbow or wrist.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +31,24 @@ from .profile import ArmProfile, ProfileError, RobotProfile, load_profile
 pk.mjcf.JOINT_TYPE_MAP = {int(k): v for k, v in pk.mjcf.JOINT_TYPE_MAP.items()}
 
 FRAMES = ("flange", "end_effector", "camera")
+# Torch intra-op threads used inside FK/IK. The tensors here are small (batches of 4x4 and 6x6), so
+# threads buy nothing, and on a busy 2-core machine OpenMP's spin-waiting made batched IK 10-50x
+# slower than single-threaded (measured: 840 targets in 0.04 s vs 0.4-3.5 s with 2 threads).
+TORCH_THREADS = 1
+
+
+@contextlib.contextmanager
+def torch_threads(n: int = TORCH_THREADS) -> Iterator[None]:
+    """Temporarily run torch with ``n`` intra-op threads (restored afterwards; ~30 us per use)."""
+    old = torch.get_num_threads()
+    if old == n:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
 class StateError(ValueError):
@@ -167,7 +187,7 @@ class ArmKinematics:
     def flange_poses(self, q: ArrayLike) -> Array:
         """Flange-to-world poses ``(N, 4, 4)`` for joint vectors ``(N, n)``."""
         qc = torch.as_tensor(np.asarray(q, dtype=np.float64)[:, self.perm])
-        with torch.no_grad():
+        with torch.no_grad(), torch_threads():
             local = self._fk_local(qc).numpy()
         return self.base @ local
 
@@ -180,7 +200,7 @@ class ArmKinematics:
         """World-frame geometric Jacobian ``(N, 6, n)`` of ``frame`` (rows: linear then angular velocity),
         columns in the profile's joint order."""
         qc = torch.as_tensor(np.asarray(q, dtype=np.float64).reshape(-1, self.n)[:, self.perm])
-        with torch.no_grad():
+        with torch.no_grad(), torch_threads():
             j, _ = self._jac_and_pose(qc, torch.as_tensor(self.offsets[frame]))
         j = j.numpy()[:, :, self.inv_perm]
         r = self.base[:3, :3]
@@ -265,7 +285,7 @@ class ArmKinematics:
             if attempt > 0:
                 noise = torch.as_tensor(rng.normal(0.0, cfg.restart_noise, tuple(start.shape)))
                 start = torch.minimum(torch.maximum(start + noise, self._t_lo), self._t_hi)
-            with torch.no_grad():
+            with torch.no_grad(), torch_threads():
                 q, err, it = self._solve(local[todo], start, tool, cfg)
             total_iters += it
             q = self._nearest(q, seed_c[todo])

@@ -147,7 +147,7 @@ def random_rotations(rng: np.random.Generator, n: int, max_angle: float | None =
 
 
 def euler_xyz_to_matrix(angles: ArrayLike) -> Array:
-    """Intrinsic x-y-z Euler angles ``(..., 3)`` -> rotation ``Rx(a) Ry(b) Rz(c)`` (the contactless bound is per axis)."""
+    """Intrinsic x-y-z Euler angles ``(..., 3)`` -> ``Rx(a) Ry(b) Rz(c)`` (the contactless bound is per axis)."""
     a = np.asarray(angles, dtype=np.float64)
     rx = axis_angle_to_matrix(a[..., 0:1] * np.array([1.0, 0.0, 0.0]))
     ry = axis_angle_to_matrix(a[..., 1:2] * np.array([0.0, 1.0, 0.0]))

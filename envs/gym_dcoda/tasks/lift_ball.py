@@ -30,8 +30,12 @@ class CoordinatedLiftBall(Task):
         ball = spec.worldbody.add_body(name="ball", pos=(0, 0, RADIUS))
         ball.add_freejoint(name="ball_joint")
         ball.add_geom(
-            type=mujoco.mjtGeom.mjGEOM_SPHERE, size=(RADIUS, 0, 0), mass=0.15, material="ball",
-            friction=(1.5, 0.02, 0.001), condim=4,
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=(RADIUS, 0, 0),
+            mass=0.15,
+            material="ball",
+            friction=(1.5, 0.02, 0.001),
+            condim=4,
         )
 
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:

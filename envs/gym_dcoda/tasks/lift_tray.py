@@ -35,7 +35,10 @@ GRIP_TILT_DEG = 30.0  # tilt of the downward approach towards the table centre: 
 def grasp_frame(arm: str, tilt_deg: float = GRIP_TILT_DEG) -> np.ndarray:
     """Gripper pointing down, tilted about x towards the other arm, fingers opening (mostly) along y.
 
-    Both wrist cameras then sit on the front (+x) side of their gripper.
+    Why tilted: pointing straight down, a UR5e standing 0.75 m away cannot bring its pinch point
+    within ~0.1 m of the table's centre line; 30 degrees reaches the whole task region and keeps the
+    two wrists apart. Both wrist cameras then sit on the front (+x) side of their gripper. Shared by
+    the tasks whose grippers work from above (lift tray, push box, push buttons).
     """
     t = np.radians(tilt_deg)
     s = 1.0 if arm == "left" else -1.0
@@ -129,6 +132,7 @@ class CoordinatedLiftTray(Task):
         return f"tray {np.round(self.tray_pose(env)[0], 3)} item {np.round(self.item_pos(env), 3)}"
 
     def make_expert(self, env: BimanualUR5eEnv) -> WaypointExpert:
+        """Open grippers come down on the handle bars along their axis, close, and lift together (tray level)."""
         p, r = self.tray_pose(env)
         rot = {a: grasp_frame(a) for a in ("left", "right")}
         bar = {a: p + r @ np.array([0, (-1 if a == "left" else 1) * HANDLE_Y, HANDLE_Z]) for a in ("left", "right")}

@@ -83,6 +83,7 @@ class CoordinatedPushBox(Task):
         return f"box {np.round(p, 3)} yaw {yaw:.1f} target {np.round(self.target_pos(env)[:2], 3)}"
 
     def make_expert(self, env: BimanualUR5eEnv) -> WaypointExpert:
+        """Closed grippers come down in front of the box's front face, then push it onto the target together."""
         c, r = self.box_pose(env)
         goal = self.target_pos(env)
         n = r[:, 0] * (1, 1, 0)
@@ -96,8 +97,8 @@ class CoordinatedPushBox(Task):
         above = {a: contact[a] + 0.05 * n + (0, 0, 0.10) for a in contact}
         front = {a: contact[a] + 0.04 * n for a in contact}
         wp = lambda steps, pos: Waypoint(steps, (pos["left"], rot["left"]), (pos["right"], rot["right"]), 1.0, 1.0)
-        # The push ends with both contacts level with the target's front edge: the lagging end
-        # catches up on the way, which squares the box (yaw 0) as it arrives.
+        # The push ends with both contacts where the front face of a box centred on the target (yaw 0)
+        # would be: the lagging end catches up on the way, which squares the box as it arrives.
         end = {a: np.array([goal[0] + BOX_HALF[0] + FINGER_OFFSET, goal[1] + sy * PUSH_Y, PUSH_Z]) for a, sy in SIDES}
         steps = int(np.clip(np.linalg.norm(d) / 0.007, 15, 45))
         wps = [wp(25, above), wp(12, front), wp(6, contact), wp(steps, end)]

@@ -116,6 +116,7 @@ class DualPushButtons(Task):
         return " ".join(f"{c} {1000 * self.depression(env, c):.1f}mm" for c in COLOURS)
 
     def make_expert(self, env: BimanualUR5eEnv) -> WaypointExpert:
+        """Closed grippers hover over red (left) and blue (right), press both in the same segment, hold, rise."""
         rot = {a: grasp_frame(a) for a in ("left", "right")}
         top = {a: self.button_pos(env, c) + (0, 0, CAP_TOP_Z) for a, c in (("left", "red"), ("right", "blue"))}
         above = {a: top[a] + (0, 0, 0.07) for a in top}

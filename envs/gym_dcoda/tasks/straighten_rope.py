@@ -31,8 +31,12 @@ TARGET_HALF = (0.045, 0.045)
 TARGET_GAP = 0.42  # distance between the two target centres
 END_MAX_Z = 0.04  # an end lifted higher than this is not "in" the area
 MAX_CHORD_YAW = np.deg2rad(25.0)
-GRASP_Z = 0.03  # commanded pinch height when grasping (the low arm sags ~1 cm)
+GRASP_Z = 0.0325  # commanded pinch height when grasping (the low arm sags ~1 cm)
 CARRY_Z = 0.07
+# Light links spinning fast make the chain's velocity terms blow up under the semi-implicit
+# integrator: every dof, the root's included, gets damping and (reflected) rotor inertia.
+DAMPING = 0.005
+ARMATURE = 2e-4
 COLORS = {"left": (0.15, 0.35, 0.95, 1), "right": (0.1, 0.75, 0.25, 1)}
 
 
@@ -59,28 +63,33 @@ class BimanualStraightenRope(Task):
         for i in range(N_LINKS):
             body = parent.add_body(name=f"rope_{i}", pos=(0, 0, RADIUS) if i == 0 else (LINK, 0, 0))
             if i == 0:
-                body.add_freejoint(name="rope_joint")
+                root = body.add_freejoint(name="rope_joint")
+                root.armature, root.damping = ARMATURE, (DAMPING, 0, 0)
             else:
                 # Two hinges (bend in the table plane, bend out of it) and no twist: a third of
                 # the chain's dofs saved, and twist does not matter for a rope dragged by its ends.
                 for axis, tag in (((0, 0, 1), "yaw"), ((0, 1, 0), "pitch")):
                     body.add_joint(
-                        name=f"rope_{tag}_{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, damping=0.003,
-                        armature=1e-5,
+                        name=f"rope_{tag}_{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, damping=DAMPING,
+                        armature=ARMATURE,
                     )
             mat = "rope_end_left" if i == 0 else "rope_end_right" if i == N_LINKS - 1 else "rope"
-            # What collides is one sphere per link (one contact with the table instead of a
-            # capsule's two: contacts are most of the step time); a capsule through the spheres
-            # is what the cameras see. contype 2 / conaffinity 1: links touch the table and the
-            # grippers but not each other, which keeps the chain cheap and free of jitter.
-            body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=(LINK / 2, 0, 0), size=(RADIUS, 0, 0), density=600,
-                friction=(1.2, 0.005, 0.0001), contype=2, conaffinity=1, group=3,
-            )
+            # What collides is one sphere per inner link (one contact with the table instead of a
+            # capsule's two: contacts are most of the step time) and a capsule for the two end
+            # links, whose line contact with the finger pads keeps a grasped end from pivoting
+            # in the grip. The cameras see capsules. contype 2 / conaffinity 1: links touch the
+            # table and the grippers but not each other (cheap, and no jitter between neighbours).
+            end_link = i in (0, N_LINKS - 1)
             body.add_geom(
                 type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=(0, 0, 0, LINK, 0, 0), size=(RADIUS, 0, 0),
-                material=mat, contype=0, conaffinity=0, mass=0,
+                material=mat, density=400, friction=(1.2, 0.005, 0.0001),
+                contype=2 if end_link else 0, conaffinity=1 if end_link else 0,
             )
+            if not end_link:
+                body.add_geom(
+                    type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=(LINK / 2, 0, 0), size=(RADIUS, 0, 0), mass=0,
+                    friction=(1.2, 0.005, 0.0001), contype=2, conaffinity=1, group=3,
+                )
             parent = body
         spec.body("rope_0").add_site(name="rope_end_left", pos=(0, 0, 0), size=(0.005, 0, 0))
         parent.add_site(name="rope_end_right", pos=(LINK, 0, 0), size=(0.005, 0, 0))
@@ -129,9 +138,16 @@ class BimanualStraightenRope(Task):
             b = heading[i] - heading[i - 1]
             d.qpos[m.jnt_qposadr[m.joint(f"rope_yaw_{i}").id]] = b
             d.qpos[m.jnt_qposadr[m.joint(f"rope_pitch_{i}").id]] = 0.0
-        centre = rng.uniform(self.target_low, self.target_high)
-        for arm, sgn in (("left", -1), ("right", 1)):
-            d.mocap_pos[m.body(f"target_{arm}").mocapid[0]] = (centre[0], centre[1] + sgn * TARGET_GAP / 2, 0.0005)
+        # Targets anywhere in their region, except where an end already lies in (or next to)
+        # its area: every episode starts with both ends to be moved.
+        ends = {"left": pts[0] - pts.mean(0) + mid, "right": pts[-1] - pts.mean(0) + mid}
+        while True:
+            centre = rng.uniform(self.target_low, self.target_high)
+            tgt = {a: centre + (0, sgn * TARGET_GAP / 2) for a, sgn in (("left", -1), ("right", 1))}
+            if all(np.any(np.abs(ends[a] - tgt[a]) > np.asarray(TARGET_HALF) + 0.02) for a in tgt):
+                break
+        for arm, xy in tgt.items():
+            d.mocap_pos[m.body(f"target_{arm}").mocapid[0]] = (*xy, 0.0005)
 
     # ------------------------------------------------------------------ state
     def end_pos(self, env: BimanualUR5eEnv, arm: str) -> np.ndarray:
