@@ -28,7 +28,7 @@ MAIN_TASK = "coordinated_lift_ball"
 
 
 def _contact_rich(kin, sampler, eps, n_probe: int, n_ik_probe: int, rng) -> dict:
-    times, feasible, nfev, rounds, reasons = [], [], [], [], {}
+    times, feasible, nfev, rounds, annealed, reasons = [], [], [], [], [], {}
     reject = {c: [] for c in CONSTRAINTS}
     ik_agree, ik_true_ok = [], []
     probes = rng.uniform(-1.0, 1.0, (n_probe, 3))
@@ -41,6 +41,7 @@ def _contact_rich(kin, sampler, eps, n_probe: int, n_ik_probe: int, rng) -> dict
             feasible.append(p.feasible)
             nfev.append(p.nfev)
             rounds.append(p.rounds)
+            annealed.append(p.annealed_rounds > 0)
             if not p.feasible:
                 reasons[p.reason] = reasons.get(p.reason, 0) + 1
             prob = sampler.problem(state)
@@ -66,6 +67,8 @@ def _contact_rich(kin, sampler, eps, n_probe: int, n_ik_probe: int, rng) -> dict
         "ms_max": float(t.max() * 1e3) if len(t) else None,
         "nfev_median": float(np.median(nfev)) if nfev else None,
         "rounds_max": int(max(rounds)) if rounds else None,
+        # share of states where dual annealing ran (the rest: the seeded random start was already feasible)
+        "annealed_rate": float(np.mean(annealed)) if annealed else None,
         "infeasible_reasons": reasons,
         # share of the search box [-m_ub, m_ub]^3 each constraint rules out (mean over states), and the
         # share of states in which the constraint rules out anything at all (it "binds")

@@ -54,6 +54,8 @@ class Perturbation:
     violations: dict[str, float] = field(default_factory=dict)
     nfev: int = 0
     rounds: int = 0
+    # rounds in which dual annealing ran (0 when the round's random start was already feasible)
+    annealed_rounds: int = 0
     seconds: float = 0.0
 
 
@@ -166,13 +168,14 @@ class PerturbationSampler:
         prob = self.problem(state)
         bounds = [(-1.0, 1.0)] * 3
         best_c, best_f = None, np.inf
-        rounds = 0
+        rounds = annealed = 0
         for rounds in range(1, cfg.anneal_rounds + 1):  # noqa: B007
             x0 = rng.uniform(-1.0, 1.0, 3)
             f0 = prob.cost(x0)
             if f0 <= 0.0:  # dual_annealing only reports *improvements*; a feasible start is already optimal
                 c, f = x0, f0
             else:
+                annealed += 1
                 res = dual_annealing(
                     prob.cost, bounds, maxiter=cfg.anneal_maxiter, x0=x0,
                     rng=np.random.default_rng(rng.integers(2**63)),
@@ -188,7 +191,7 @@ class PerturbationSampler:
             if ok:
                 return Perturbation(
                     "contact_rich", self._camera_transforms(prob, delta), True, delta, "", viol, prob.nfev, rounds,
-                    time.perf_counter() - t0,
+                    annealed, time.perf_counter() - t0,
                 )
             prob.tabu.append(c)
             best_c, best_f = None, np.inf
@@ -200,7 +203,7 @@ class PerturbationSampler:
         eye = {a: np.eye(4) for a in prob.arms}
         return Perturbation(
             "contact_rich", eye, False, None, f"no feasible shared translation ({', '.join(broken)} violated)", viol,
-            prob.nfev, rounds, time.perf_counter() - t0,
+            prob.nfev, rounds, annealed, time.perf_counter() - t0,
         )
 
     def _verify(self, prob: _ContactRichProblem, c: Array, delta: Array) -> tuple[bool, dict[str, float]]:

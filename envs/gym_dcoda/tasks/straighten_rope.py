@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from ..base_env import BimanualUR5eEnv, Task
-from ..experts import Waypoint, WaypointExpert, frame_from_axes
+from ..experts import ArmIK, Waypoint, WaypointExpert, frame_from_axes
 from ..scene import add_target_area
 
 N_LINKS = 16
@@ -31,7 +31,7 @@ TARGET_HALF = (0.045, 0.045)
 TARGET_GAP = 0.42  # distance between the two target centres
 END_MAX_Z = 0.04  # an end lifted higher than this is not "in" the area
 MAX_CHORD_YAW = np.deg2rad(25.0)
-GRASP_Z = 0.0325  # commanded pinch height when grasping (the low arm sags ~1 cm)
+GRASP_Z = 0.0275  # pinch height when grasping: the pads straddle the rope without touching the table
 CARRY_Z = 0.07
 # Light links spinning fast make the chain's velocity terms blow up under the semi-implicit
 # integrator: every dof, the root's included, gets damping and (reflected) rotor inertia.
@@ -42,6 +42,54 @@ COLORS = {"left": (0.15, 0.35, 0.95, 1), "right": (0.1, 0.75, 0.25, 1)}
 
 def _angle_between(r1: np.ndarray, r2: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(r1.T @ r2) - 1) / 2, -1, 1)))
+
+
+class _OffsetIK:
+    """An :class:`ArmIK` that aims at ``pos + offset``; it remembers the last target it was given."""
+
+    def __init__(self, ik: ArmIK) -> None:
+        self.ik = ik
+        self.offset = np.zeros(3)
+        self.target: np.ndarray | None = None
+
+    def __getattr__(self, name: str):
+        return getattr(self.ik, name)
+
+    def solve(self, q0: np.ndarray, pos: np.ndarray, rot: np.ndarray, **kw):
+        self.target = np.asarray(pos, float)
+        return self.ik.solve(q0, self.target + self.offset, rot, **kw)
+
+
+class SagCompensatingExpert(WaypointExpert):
+    """A :class:`WaypointExpert` that cancels the arms' steady-state sag with an integral term.
+
+    The UR5e position servos have no gravity compensation, so a low, outstretched arm sits
+    1-2 cm below its target, by an amount that depends on the pose. Grasping a 28 mm rope
+    lying on the table leaves a window of about 5 mm for the pinch height (lower, the finger
+    pads jam on the table and tilt; higher, they close above the rope's equator), so the
+    expert measures where each pinch point is and shifts its IK targets by the accumulated
+    error. The offset only adapts while that gripper is open and commanded open: a closing or
+    holding gripper pushing on something must not wind it up.
+    """
+
+    gain = 0.5
+    max_offset = 0.04
+
+    def __init__(self, env: BimanualUR5eEnv, waypoints: list[Waypoint]) -> None:
+        super().__init__(env, waypoints)
+        self.ik = {a: _OffsetIK(ik) for a, ik in self.ik.items()}
+
+    def act(self) -> np.ndarray:
+        state = self.env.joint_state()
+        for i, (arm, ik) in enumerate(self.ik.items()):
+            if ik.target is None or self.grip[arm] > 0 or state[7 * i + 6] > 0.05:
+                continue
+            err = ik.target - self.env.data.site_xpos[self.env.pinch_site[arm]]
+            ik.offset = ik.offset + self.gain * err
+            norm = np.linalg.norm(ik.offset)
+            if norm > self.max_offset:
+                ik.offset *= self.max_offset / norm
+        return super().act()
 
 
 class BimanualStraightenRope(Task):
@@ -194,7 +242,7 @@ class BimanualStraightenRope(Task):
             Waypoint(8, (place[L] + z(GRASP_Z), rot[L]), (place[R] + z(GRASP_Z), rot[R]), 0.0, 0.0),
             Waypoint(10, (place[L] + z(0.12), rot[L]), (place[R] + z(0.12), rot[R]), 0.0, 0.0),
         ]
-        return WaypointExpert(env, wps)
+        return SagCompensatingExpert(env, wps)
 
     def debug(self, env: BimanualUR5eEnv) -> str:
         out = []
