@@ -127,3 +127,25 @@ def test_single_pass_rgbd_matches_mujoco_renderer():
         ref = env.render_camera(cam, depth=True)
         np.testing.assert_allclose(obs["depth"][cam], ref, rtol=2e-3, atol=1e-3)
     env.close()
+
+
+def test_missing_gl_backend_gives_one_clear_message():
+    """Forcing OSMesa: where libOSMesa is absent (as here) the error must say what to install."""
+    import ctypes.util
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import gym_dcoda\n"
+        "env = gym_dcoda.make_env('coordinated_lift_ball', wrist_size=32, front_size=32)\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "print('RENDERED', obs['pixels']['left_wrist'].shape)\n"
+    )
+    env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    if ctypes.util.find_library("OSMesa") is None:
+        assert proc.returncode != 0
+        assert "RenderBackendError" in proc.stderr and "libosmesa6" in proc.stderr, proc.stderr[-2000:]
+    else:
+        assert proc.returncode == 0 and "RENDERED (32, 32, 3)" in proc.stdout, proc.stderr[-2000:]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from geometry_helpers import ARMS, env, expert_episode, kin, set_arm_joints
-from gym_dcoda import rig
 
+from gym_dcoda import rig
 from lerobot_dcoda.robots.kinematics import IKConfig, StateError
 from lerobot_dcoda.robots.poses import axis_angle_to_matrix, make_pose, pose_error, random_unit_vectors
 
@@ -120,3 +120,28 @@ def test_bad_states_raise_clear_errors() -> None:
         k.arms["left"].ik(np.eye(4)[None], np.full((1, 6), np.nan))
     with pytest.raises(ValueError, match="frame must be one of"):
         k.arms["left"].ik(np.eye(4)[None], HOME[None], frame="elbow")
+
+
+def test_fk_matches_camera_poses_recorded_in_a_lerobot_dataset(lift_ball_dataset) -> None:
+    """The dataset path: pick the profile from the dataset's robot_type, FK its stored observation.state,
+    and compare with the simulator's wrist-camera poses stored next to it (sim.camera_pose.*)."""
+    import json
+    from pathlib import Path
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_dcoda.robots.kinematics import BimanualKinematics
+    from lerobot_dcoda.robots.profile import profile_for_robot_type, profile_from_rig_description, profiles_equal
+
+    ds = LeRobotDataset(lift_ball_dataset.repo_id, root=lift_ball_dataset.root, video_backend="pyav")
+    prof = profile_for_robot_type(ds.meta.robot_type)
+    rig_meta = json.loads((Path(lift_ball_dataset.root) / "meta" / "dcoda_rig.json").read_text())
+    assert profiles_equal(prof, profile_from_rig_description(rig_meta, prof.description)) == []
+    cols = ds.hf_dataset.select_columns(["observation.state", *(f"sim.camera_pose.{a}_wrist" for a in ARMS)])
+    state = np.asarray(cols["observation.state"], dtype=np.float64)
+    cams = BimanualKinematics(prof).camera_poses(state)
+    for a in ARMS:
+        recorded = np.asarray(cols[f"sim.camera_pose.{a}_wrist"], dtype=np.float64).reshape(-1, 4, 4)
+        pos, rot = pose_error(cams[a], recorded)
+        # poses are stored as float32: allow its rounding (~1e-7) on top of the 1e-5 budget
+        assert pos.max() < TOL and rot.max() < TOL, (a, pos.max(), rot.max())

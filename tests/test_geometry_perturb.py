@@ -125,3 +125,20 @@ def test_ik_constraint_binds_through_joint_limits(tmp_path) -> None:
     assert (v["ik"] > 0).all()
     p = s.contact_rich(state, frame_rng(0, 0, 0))
     assert not p.feasible and "ik" in p.reason
+
+
+def test_a_point_failing_the_full_ik_check_is_made_tabu_and_the_search_repeats(monkeypatch) -> None:
+    s = PerturbationSampler(kin(), PerturbConfig())
+    real = s._verify
+    calls: list[np.ndarray] = []
+
+    def flaky(prob, c, delta):
+        calls.append(np.array(c))
+        if len(calls) == 1:
+            return False, {k: 0.0 for k in ("min_translation", "max_translation", "table_clearance", "ee_distance")}
+        assert prob.tabu and np.allclose(prob.tabu[0], calls[0])
+        return real(prob, c, delta)
+
+    monkeypatch.setattr(s, "_verify", flaky)
+    p = s.contact_rich(_contact_states(1)[0], frame_rng(0, 0, 0))
+    assert p.feasible and p.rounds == 2 and len(calls) == 2

@@ -44,7 +44,8 @@ def test_lookup_by_name_robot_type_and_file(tmp_path: Path) -> None:
 
 
 def test_yaml_profile(tmp_path: Path) -> None:
-    yaml = pytest.importorskip("yaml")
+    import yaml  # PyYAML comes with draccus
+
     f = tmp_path / "rig.yaml"
     f.write_text(yaml.safe_dump(_sim_dict()))
     assert load_profile(f).arm("left").state_indices == [0, 1, 2, 3, 4, 5]

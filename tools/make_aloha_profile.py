@@ -90,7 +90,9 @@ def measure(model_path: Path) -> RobotProfile:
             "ALOHA: two ViperX 300s arms, kinematics from the MJCF shipped by gym-aloha (pip install --no-deps "
             "gym-aloha). Wrist-camera mounts and intrinsics are gym-aloha's simulated cameras: for a real ALOHA "
             "dataset copy this file, put your camera calibration in wrist_camera.mount/intrinsics and add 'aloha' "
-            "to robot_types. Gripper values as in ACT's normalised datasets (1 open, 0 closed)."
+            "to robot_types. gym-aloha's wrist cameras re-roll to keep image-up along world z (MuJoCo "
+            "mode=targetbody); this profile mounts them rigidly, with that model's optical centre and axis and its "
+            "roll at the zero pose. Gripper values as in ACT's normalised datasets (1 open, 0 closed)."
         ),
         action_mode="absolute",
         gripper_open=1.0,

@@ -6,6 +6,10 @@ name (``gym_<env.type>``) when ``lerobot-eval --env.type=dcoda`` runs.
 
 from __future__ import annotations
 
+# isort: off
+from . import gl  # noqa: F401  (first: picks MUJOCO_GL before any submodule imports mujoco)
+
+# isort: on
 from gymnasium.envs.registration import register
 
 from .tasks import TASKS, get_task, gym_name

@@ -17,10 +17,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from . import (
-    gl,  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-    rig,
-)
+from . import gl, rig
 from .scene import build_scene
 
 CAMERAS = ("left_wrist", "right_wrist", "front")

@@ -10,18 +10,10 @@ says what to install.
 
 from __future__ import annotations
 
+import ctypes.util
 import importlib
 import os
 import sys
-
-_USER_CHOSE = "MUJOCO_GL" in os.environ
-os.environ.setdefault("MUJOCO_GL", "egl")
-if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
-    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
-
-_GL_MODULE = "mujoco.rendering.classic.gl_context"
-if not _USER_CHOSE and _GL_MODULE in sys.modules:
-    importlib.reload(sys.modules[_GL_MODULE])
 
 _HINT = (
     "No working headless OpenGL backend for MuJoCo rendering (tried MUJOCO_GL={tried}). "
@@ -32,6 +24,24 @@ _HINT = (
 
 class RenderBackendError(RuntimeError):
     """Raised when neither EGL nor OSMesa can create a rendering context."""
+
+
+def _has(lib: str) -> bool:
+    return ctypes.util.find_library(lib) is not None
+
+
+_USER_CHOSE = "MUJOCO_GL" in os.environ
+if not _USER_CHOSE:
+    os.environ["MUJOCO_GL"] = "osmesa" if not _has("EGL") and _has("OSMesa") else "egl"
+if os.environ["MUJOCO_GL"] == "osmesa" and not _has("OSMesa"):
+    # MuJoCo would die inside PyOpenGL with an AttributeError at import time: say what is missing instead.
+    raise RenderBackendError(_HINT.format(tried="osmesa (libOSMesa not found)"))
+if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+_GL_MODULE = "mujoco.rendering.classic.gl_context"
+if not _USER_CHOSE and _GL_MODULE in sys.modules:
+    importlib.reload(sys.modules[_GL_MODULE])
 
 
 def _switch_backend(name: str) -> None:
@@ -48,7 +58,7 @@ def make_renderer(model, height: int, width: int):
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as first:  # the GL stacks raise many unrelated types
-        if _USER_CHOSE or tried[0] != "egl":
+        if _USER_CHOSE or tried[0] != "egl" or not _has("OSMesa"):
             raise RenderBackendError(_HINT.format(tried=tried[0])) from first
         try:
             _switch_backend("osmesa")

@@ -12,6 +12,12 @@ from ..robots.kinematics import IKConfig
 
 # The paper's appendix states the contactless rotation bounds as +-28.7 degrees (= 0.5 rad); the
 # reference implementation samples Euler angles in +-0.5 *degrees*. Both are exposed by name.
+#
+# Default "code", by measurement (benchmarks/perturbations.py, coordinated_lift_ball): both presets are
+# IK-feasible for 100 % of contactless states, but "paper" moves the relabelled joints by a median
+# 0.56 rad (max over joints) in a single frame versus 0.045 rad for "code", and turns the 65-degree wrist
+# view by up to ~50 degrees (sqrt(3) x 28.7), far beyond what a view-synthesis model can fill from one
+# source image; the published results were produced by the code's +-0.5 degrees.
 ROTATION_BOUNDS = {"paper": 0.5, "code": math.radians(0.5)}
 
 

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from ..base_env import Task
 from .lift_ball import CoordinatedLiftBall
+from .lift_drawer import LiftDrawer
 from .lift_tray import CoordinatedLiftTray
+from .push_block import PushBlock
 from .push_box import CoordinatedPushBox
 from .push_buttons import DualPushButtons
+from .straighten_rope import BimanualStraightenRope
 
 TASKS: dict[str, type[Task]] = {
     t.name: t
@@ -15,6 +18,9 @@ TASKS: dict[str, type[Task]] = {
         CoordinatedLiftTray,
         CoordinatedPushBox,
         DualPushButtons,
+        BimanualStraightenRope,
+        LiftDrawer,
+        PushBlock,
     )
 }
 

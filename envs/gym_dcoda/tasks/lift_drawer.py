@@ -70,11 +70,18 @@ class LiftDrawer(Task):
             ((0, -hy + t, t), (hx - WALL, t, hz - t), "drawer"),
         ]
         for pos, size, mat in parts:
-            drawer.add_geom(type=box, pos=pos, size=size, material=mat, density=400, friction=(1.2, 0.01, 0.001), condim=4)
+            drawer.add_geom(
+                type=box, pos=pos, size=size, material=mat, density=400, friction=(1.2, 0.01, 0.001), condim=4
+            )
         # A handle on the front (+x) panel: visual only, it tells the wrist cameras which side is which.
         drawer.add_geom(
-            type=box, pos=(hx + 0.006, 0, 0.005), size=(0.006, 0.03, 0.006), material="drawer_handle",
-            contype=0, conaffinity=0, mass=0,
+            type=box,
+            pos=(hx + 0.006, 0, 0.005),
+            size=(0.006, 0.03, 0.006),
+            material="drawer_handle",
+            contype=0,
+            conaffinity=0,
+            mass=0,
         )
 
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
@@ -108,7 +115,3 @@ class LiftDrawer(Task):
             Waypoint(30, (at(-1, -SQUEEZE) + up, rot[-1]), (at(1, -SQUEEZE) + up, rot[1]), 0.0, 0.0),
         ]
         return WaypointExpert(env, wps)
-
-    def debug(self, env: BimanualUR5eEnv) -> str:
-        c, yaw = self.drawer_pose(env)
-        return f"drawer {c.round(3)} yaw {np.rad2deg(yaw):.1f}"

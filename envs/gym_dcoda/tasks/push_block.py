@@ -41,25 +41,42 @@ class PushBlock(Task):
     spawn_high = np.array([0.02, 0.06])
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
-        # Foam: light, soft-ish contact, moderate friction so that it slides instead of tipping.
+        # Foam: light, with a moderate friction of its own (priority over the table's 1.0) so that
+        # it slides instead of tipping over when pushed.
         spec.add_material(name="foam_block", rgba=(0.95, 0.75, 0.1, 1), specular=0.1, shininess=0.1)
         block = spec.worldbody.add_body(name="block", pos=(0, 0, HALF_SIZE[2]))
         block.add_freejoint(name="block_joint")
         block.add_geom(
-            name="block", type=mujoco.mjtGeom.mjGEOM_BOX, size=HALF_SIZE, mass=0.12, material="foam_block",
-            friction=(0.4, 0.005, 0.0001), condim=4, priority=1,  # its friction, not the table's 1.0, applies
+            name="block",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=HALF_SIZE,
+            mass=0.12,
+            material="foam_block",
+            friction=(0.4, 0.005, 0.0001),
+            condim=4,
+            priority=1,
         )
         # A dark stripe along the top marks the long axis so wrist views show the block's heading.
         spec.add_material(name="foam_stripe", rgba=(0.15, 0.15, 0.2, 1))
         block.add_geom(
-            type=mujoco.mjtGeom.mjGEOM_BOX, size=(0.006, HALF_SIZE[1] * 0.8, 0.001),
-            pos=(0, 0, HALF_SIZE[2] + 0.001), material="foam_stripe", contype=0, conaffinity=0, mass=0,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=(0.006, HALF_SIZE[1] * 0.8, 0.001),
+            pos=(0, 0, HALF_SIZE[2] + 0.001),
+            material="foam_stripe",
+            contype=0,
+            conaffinity=0,
+            mass=0,
         )
         # The front line of the workspace, painted on the table (visual only).
         spec.add_material(name="front_line", rgba=(0.85, 0.1, 0.1, 1))
         spec.worldbody.add_geom(
-            name="front_line", type=mujoco.mjtGeom.mjGEOM_BOX, size=(0.004, 0.4, 0.0005),
-            pos=(FRONT_LINE, 0, 0.0005), material="front_line", contype=0, conaffinity=0,
+            name="front_line",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=(0.004, 0.4, 0.0005),
+            pos=(FRONT_LINE, 0, 0.0005),
+            material="front_line",
+            contype=0,
+            conaffinity=0,
         )
 
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
@@ -100,7 +117,3 @@ class PushBlock(Task):
             Waypoint(15, (end[-1] + (0, 0, 0.05), rot[-1]), (end[1] + (0, 0, 0.05), rot[1]), 1.0, 1.0),
         ]
         return WaypointExpert(env, wps)
-
-    def debug(self, env):
-        c, yaw = self.block_pose(env)
-        return f"block {c.round(3)} yaw {np.rad2deg(yaw):.1f} pinch L {env.data.site_xpos[env.pinch_site['left']].round(3)} R {env.data.site_xpos[env.pinch_site['right']].round(3)}"

@@ -10,8 +10,10 @@ Each end and its target area share a colour: the left arm takes the blue end to 
 area, the right arm the green end to the green area. An end counts as inside its area when
 it lies over the patch on the table (within 4 cm of the table top).
 
-The rope is a chain of capsules joined by damped ball joints (no self-collision), the cheap
-and stable choice at this size: 16 links keep the whole env well above 20 steps/s.
+The rope is a chain of 16 capsule links joined by damped hinge pairs (no self-collision)
+rather than a ``composite`` cable: a plain chain is stable at the scene's 2 ms step without
+the elasticity plugin, and it is cheap enough that rendering, not physics, stays the bulk of
+a step (the rope costs ~10% more per rendered step than lift ball on CPU rendering).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import mujoco
 import numpy as np
 
 from ..base_env import BimanualUR5eEnv, Task
-from ..experts import ArmIK, Waypoint, WaypointExpert, frame_from_axes
+from ..experts import Waypoint, WaypointExpert, frame_from_axes
 from ..scene import add_target_area
 
 N_LINKS = 16
@@ -31,7 +33,7 @@ TARGET_HALF = (0.045, 0.045)
 TARGET_GAP = 0.42  # distance between the two target centres
 END_MAX_Z = 0.04  # an end lifted higher than this is not "in" the area
 MAX_CHORD_YAW = np.deg2rad(25.0)
-GRASP_Z = 0.0275  # pinch height when grasping: the pads straddle the rope without touching the table
+GRASP_Z = 0.02  # pinch height when grasping: the pads straddle the rope without touching the table
 CARRY_Z = 0.07
 # Light links spinning fast make the chain's velocity terms blow up under the semi-implicit
 # integrator: every dof, the root's included, gets damping and (reflected) rotor inertia.
@@ -44,52 +46,36 @@ def _angle_between(r1: np.ndarray, r2: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(r1.T @ r2) - 1) / 2, -1, 1)))
 
 
-class _OffsetIK:
-    """An :class:`ArmIK` that aims at ``pos + offset``; it remembers the last target it was given."""
+class GravityCompensatedExpert(WaypointExpert):
+    """A :class:`WaypointExpert` whose joint targets cancel the arms' steady-state sag.
 
-    def __init__(self, ik: ArmIK) -> None:
-        self.ik = ik
-        self.offset = np.zeros(3)
-        self.target: np.ndarray | None = None
-
-    def __getattr__(self, name: str):
-        return getattr(self.ik, name)
-
-    def solve(self, q0: np.ndarray, pos: np.ndarray, rot: np.ndarray, **kw):
-        self.target = np.asarray(pos, float)
-        return self.ik.solve(q0, self.target + self.offset, rot, **kw)
-
-
-class SagCompensatingExpert(WaypointExpert):
-    """A :class:`WaypointExpert` that cancels the arms' steady-state sag with an integral term.
-
-    The UR5e position servos have no gravity compensation, so a low, outstretched arm sits
-    1-2 cm below its target, by an amount that depends on the pose. Grasping a 28 mm rope
-    lying on the table leaves a window of about 5 mm for the pinch height (lower, the finger
-    pads jam on the table and tilt; higher, they close above the rope's equator), so the
-    expert measures where each pinch point is and shifts its IK targets by the accumulated
-    error. The offset only adapts while that gripper is open and commanded open: a closing or
-    holding gripper pushing on something must not wind it up.
+    The UR5e joints are position servos (torque = kp * (target - q) - kd * qdot) with no
+    gravity compensation, so a low, outstretched arm settles 1-2 cm below its target, by an
+    amount that depends on the pose. Grasping a 28 mm rope lying on the table leaves a window
+    of about 1 cm for the pinch height (lower, the finger pads jam on the table and tilt and
+    squeeze the rope out upwards; higher, they close above its equator), which that sag
+    would eat. Adding gravity torque / kp at the IK solution to each joint target makes the
+    servo settle on the IK solution itself. Only the emitted action changes: the IK warm
+    start and the interpolation are the plain expert's.
     """
-
-    gain = 0.5
-    max_offset = 0.04
 
     def __init__(self, env: BimanualUR5eEnv, waypoints: list[Waypoint]) -> None:
         super().__init__(env, waypoints)
-        self.ik = {a: _OffsetIK(ik) for a, ik in self.ik.items()}
+        m = env.model
+        self._scratch = mujoco.MjData(m)
+        self._kp = {a: m.actuator_gainprm[env.arm_act[a], 0].copy() for a in ("left", "right")}
 
     def act(self) -> np.ndarray:
-        state = self.env.joint_state()
-        for i, (arm, ik) in enumerate(self.ik.items()):
-            if ik.target is None or self.grip[arm] > 0 or state[7 * i + 6] > 0.05:
-                continue
-            err = ik.target - self.env.data.site_xpos[self.env.pinch_site[arm]]
-            ik.offset = ik.offset + self.gain * err
-            norm = np.linalg.norm(ik.offset)
-            if norm > self.max_offset:
-                ik.offset *= self.max_offset / norm
-        return super().act()
+        action = super().act()
+        env, d = self.env, self._scratch
+        d.qpos[:] = env.data.qpos
+        for a in ("left", "right"):
+            d.qpos[env.arm_qpos_adr[a]] = self.q[a]
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(env.model, d)
+        for i, a in enumerate(("left", "right")):
+            action[7 * i : 7 * i + 6] += d.qfrc_bias[env.arm_dof_adr[a]] / self._kp[a]
+        return action
 
 
 class BimanualStraightenRope(Task):
@@ -118,7 +104,10 @@ class BimanualStraightenRope(Task):
                 # the chain's dofs saved, and twist does not matter for a rope dragged by its ends.
                 for axis, tag in (((0, 0, 1), "yaw"), ((0, 1, 0), "pitch")):
                     body.add_joint(
-                        name=f"rope_{tag}_{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, damping=DAMPING,
+                        name=f"rope_{tag}_{i}",
+                        type=mujoco.mjtJoint.mjJNT_HINGE,
+                        axis=axis,
+                        damping=DAMPING,
                         armature=ARMATURE,
                     )
             mat = "rope_end_left" if i == 0 else "rope_end_right" if i == N_LINKS - 1 else "rope"
@@ -129,14 +118,25 @@ class BimanualStraightenRope(Task):
             # table and the grippers but not each other (cheap, and no jitter between neighbours).
             end_link = i in (0, N_LINKS - 1)
             body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=(0, 0, 0, LINK, 0, 0), size=(RADIUS, 0, 0),
-                material=mat, density=400, friction=(1.2, 0.005, 0.0001),
-                contype=2 if end_link else 0, conaffinity=1 if end_link else 0,
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                fromto=(0, 0, 0, LINK, 0, 0),
+                size=(RADIUS, 0, 0),
+                material=mat,
+                density=400,
+                friction=(1.2, 0.005, 0.0001),
+                contype=2 if end_link else 0,
+                conaffinity=1 if end_link else 0,
             )
             if not end_link:
                 body.add_geom(
-                    type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=(LINK / 2, 0, 0), size=(RADIUS, 0, 0), mass=0,
-                    friction=(1.2, 0.005, 0.0001), contype=2, conaffinity=1, group=3,
+                    type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                    pos=(LINK / 2, 0, 0),
+                    size=(RADIUS, 0, 0),
+                    mass=0,
+                    friction=(1.2, 0.005, 0.0001),
+                    contype=2,
+                    conaffinity=1,
+                    group=3,
                 )
             parent = body
         spec.body("rope_0").add_site(name="rope_end_left", pos=(0, 0, 0), size=(0.005, 0, 0))
@@ -163,9 +163,10 @@ class BimanualStraightenRope(Task):
             if not 0.45 * LENGTH < dist < 0.85 * LENGTH:
                 continue
             cdir = chord / dist
-            ends_ok = np.cos(heading[0] - np.arctan2(cdir[1], cdir[0])) > 0.0 and np.cos(
-                heading[-1] - np.arctan2(cdir[1], cdir[0])
-            ) > 0.0
+            ends_ok = (
+                np.cos(heading[0] - np.arctan2(cdir[1], cdir[0])) > 0.0
+                and np.cos(heading[-1] - np.arctan2(cdir[1], cdir[0])) > 0.0
+            )
             if ends_ok:
                 return heading, pts
 
@@ -213,7 +214,7 @@ class BimanualStraightenRope(Task):
 
     # ------------------------------------------------------------------ expert
     def make_expert(self, env: BimanualUR5eEnv) -> WaypointExpert:
-        m, d = env.model, env.data
+        d = env.data
         grasp, rot, tip_offset = {}, {}, {}
         for arm, link, inward in (("left", 0, 1.0), ("right", N_LINKS - 1, -1.0)):
             body = d.body(f"rope_{link}")
@@ -242,10 +243,4 @@ class BimanualStraightenRope(Task):
             Waypoint(8, (place[L] + z(GRASP_Z), rot[L]), (place[R] + z(GRASP_Z), rot[R]), 0.0, 0.0),
             Waypoint(10, (place[L] + z(0.12), rot[L]), (place[R] + z(0.12), rot[R]), 0.0, 0.0),
         ]
-        return SagCompensatingExpert(env, wps)
-
-    def debug(self, env: BimanualUR5eEnv) -> str:
-        out = []
-        for a in ("left", "right"):
-            out.append(f"{a} end {self.end_pos(env, a).round(3)} tgt {self.target_pos(env, a)[:2].round(3)}")
-        return " ".join(out)
+        return GravityCompensatedExpert(env, wps)

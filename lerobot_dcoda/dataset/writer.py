@@ -1,0 +1,550 @@
+"""Write original + augmented episodes as a new LeRobot v3 dataset, safely and resumably.
+
+Design, and why:
+
+* **Per-episode callback.** :func:`write_augmented` streams source episodes through
+  ``augment_episode(EpisodeData) -> AugmentedEpisode | None``; the augment stage (synthesis,
+  perturbation, relabelling) plugs in there and never touches files.
+* **Originals are copied, not re-encoded.** The output is assembled with LeRobot's own
+  ``aggregate_datasets`` from the untouched source plus the augmented twins, so original episodes
+  keep their exact bytes (videos are stream-copied), features / names / fps / robot_type stay the
+  source's, and the stats are LeRobot's aggregate of per-episode stats it computed itself.
+* **Crash-safe staging.** Each augmented twin is written as a small finished LeRobot dataset in a
+  hidden sibling directory (``.<name>.dcoda-partial/episodes/<ep>``), made visible by one atomic
+  rename once complete. An interrupted run (even ``kill -9``) leaves only whole episodes behind, so
+  ``resume`` continues from the last complete one and ends with the same bytes as an uninterrupted
+  run. The final dataset is assembled aside and renamed into place only when complete.
+* **The source is never written.** Only read calls touch it; the tests hash it before and after.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .reader import EpisodeData, SourceDataset
+
+logger = logging.getLogger(__name__)
+
+PROVENANCE = "meta/dcoda.json"
+PROVENANCE_FORMAT = "dcoda-provenance/1"
+# Side files of the source worth carrying over (the camera rig is needed to re-augment or evaluate).
+DEFAULT_COPIED_META = ("dcoda_rig.json",)
+_EPISODE_PROVENANCE = "dcoda_episode.json"
+
+
+class OutputExistsError(FileExistsError):
+    """The output directory exists and neither resume nor overwrite was asked for."""
+
+
+class ResumeMismatchError(ValueError):
+    """A partial run exists but was started with other inputs; resuming it would mix two configurations."""
+
+
+@dataclass
+class AugmentedEpisode:
+    """An augmented twin of one source episode, as returned by the augment callback.
+
+    ``frames`` has exactly the source's user features as keys, each stacked over time in the form
+    :class:`~lerobot_dcoda.dataset.reader.EpisodeData` uses (RGB ``uint8 (T,H,W,3)``, depth metres
+    ``float32 (T,H,W,1)``, vectors). ``replaced_frames`` is the per-frame provenance: one plain dict per
+    frame whose state was replaced, with at least ``frame_index`` and, as the augment stage knows them,
+    e.g. ``{"left": {...perturbation}, "right": {...}, "contact": bool, "ik_error": float}``.
+    ``info`` is free episode-level provenance (seed, synthesizer, counts of skipped frames, ...).
+    """
+
+    frames: dict[str, np.ndarray]
+    tasks: list[str] | str
+    replaced_frames: list[dict[str, Any]] = field(default_factory=list)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def copy_of(cls, episode: EpisodeData, **kwargs: Any) -> AugmentedEpisode:
+        """A twin identical to ``episode`` (deep-copied) to edit in place."""
+        return cls(frames=episode.copy_frames(), tasks=list(episode.tasks), **kwargs)
+
+    def __len__(self) -> int:
+        return len(next(iter(self.frames.values())))
+
+
+@dataclass
+class WriteResult:
+    """What :func:`write_augmented` produced."""
+
+    root: Path
+    repo_id: str
+    num_original_episodes: int
+    num_augmented_episodes: int
+    skipped_source_episodes: list[int]
+    resumed_episodes: int
+    seconds: float
+    provenance: dict[str, Any]
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON helpers
+# ---------------------------------------------------------------------------------------------
+def to_plain(value: Any) -> Any:
+    """JSON-ready copy of provenance data (numpy, tuples, paths, dataclasses; non-finite floats -> None)."""
+    if is_dataclass(value) and not isinstance(value, type):
+        return to_plain({k: getattr(value, k) for k in value.__dataclass_fields__})
+    if isinstance(value, Mapping):
+        return {str(k): to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return [to_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_plain(value.tolist())
+    if isinstance(value, np.generic):
+        return to_plain(value.item())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    raise TypeError(f"Provenance value of type {type(value).__name__} is not plain data: {value!r}")
+
+
+def _dump(path: Path, data: Any) -> None:
+    """Write JSON atomically (temp file + rename) so a crash never leaves half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+    os.replace(tmp, path)
+
+
+def _digest(data: Any) -> str:
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def read_provenance(root: str | Path) -> dict[str, Any]:
+    """``meta/dcoda.json`` of an augmented dataset."""
+    return json.loads((Path(root) / PROVENANCE).read_text())
+
+
+# ---------------------------------------------------------------------------------------------
+# Frame conversion and validation
+# ---------------------------------------------------------------------------------------------
+def _depth_unit(ft: Mapping[str, Any]) -> str:
+    return (ft.get("info") or {}).get("depth_unit") or "m"
+
+
+def _frame_shapes_ok(ft: Mapping[str, Any], arr: np.ndarray) -> bool:
+    shape = tuple(ft["shape"])
+    if ft["dtype"] in ("image", "video"):
+        c_last = shape if shape[-1] in (1, 3, 4) else (shape[1], shape[2], shape[0])
+        return arr.shape[1:] in (c_last, (c_last[2], c_last[0], c_last[1]))
+    return arr.shape[1:] == shape or (shape == (1,) and arr.ndim == 1)
+
+
+def check_episode(aug: AugmentedEpisode, features: Mapping[str, Mapping[str, Any]], depth_keys: Sequence[str]) -> int:
+    """Validate an augmented twin against the source features before anything is written; return its length."""
+    missing, extra = set(features) - set(aug.frames), set(aug.frames) - set(features)
+    if missing or extra:
+        raise ValueError(
+            f"Augmented episode must have exactly the source's features; missing {sorted(missing)}, "
+            f"unexpected {sorted(extra)}."
+        )
+    lengths = {k: len(v) for k, v in aug.frames.items()}
+    if len(set(lengths.values())) != 1:
+        raise ValueError(f"Augmented episode features have different lengths: {lengths}.")
+    n = next(iter(lengths.values()))
+    if n == 0:
+        raise ValueError("Augmented episode is empty; return None from the callback to skip an episode instead.")
+    for key, ft in features.items():
+        arr = np.asarray(aug.frames[key])
+        if ft["dtype"] != "string" and not _frame_shapes_ok(ft, arr):
+            raise ValueError(f"Augmented {key!r} has per-frame shape {arr.shape[1:]}, the source has {ft['shape']}.")
+        if ft["dtype"] in ("image", "video") and key not in depth_keys and arr.dtype != np.uint8:
+            raise ValueError(f"Augmented camera {key!r} must be uint8 RGB (got {arr.dtype}).")
+    tasks = aug.tasks
+    if not isinstance(tasks, str) and len(tasks) != n:
+        raise ValueError(f"Augmented episode has {n} frames but {len(tasks)} task strings.")
+    for rec in aug.replaced_frames:
+        idx = rec.get("frame_index") if isinstance(rec, Mapping) else None
+        if not isinstance(idx, (int, np.integer)) or not 0 <= int(idx) < n:
+            raise ValueError(f"Each replaced_frames entry needs a frame_index in [0, {n}); got {rec!r}.")
+    return n
+
+
+def _lerobot_frame(
+    aug: AugmentedEpisode, t: int, features: Mapping[str, Mapping[str, Any]], depth_keys: Sequence[str]
+) -> dict[str, Any]:
+    frame: dict[str, Any] = {}
+    for key, ft in features.items():
+        value = aug.frames[key][t]
+        if key in depth_keys:
+            metres = np.asarray(value, dtype=np.float32)
+            if _depth_unit(ft) == "mm":
+                frame[key] = np.clip(np.round(metres * 1000.0), 0, 65535).astype(np.uint16)
+            else:
+                frame[key] = metres
+        elif ft["dtype"] in ("image", "video"):
+            frame[key] = np.ascontiguousarray(value, dtype=np.uint8)
+        elif ft["dtype"] == "string":
+            frame[key] = str(value)
+        else:
+            frame[key] = np.asarray(value, dtype=np.dtype(ft["dtype"])).reshape(tuple(ft["shape"]))
+    frame["task"] = aug.tasks if isinstance(aug.tasks, str) else aug.tasks[t]
+    return frame
+
+
+# ---------------------------------------------------------------------------------------------
+# Encoders: match the source so LeRobot can stream-copy (concatenate) the videos
+# ---------------------------------------------------------------------------------------------
+def _encoders(source: SourceDataset) -> tuple[Any, Any, bool]:
+    """RGB / depth encoder configs read from the source's video info, and whether videos can be concatenated.
+
+    Concatenation (stream copy) needs every file of a camera to share codec, pixel format and size; that
+    holds when we encode like the source did. If the source's codec cannot be built here, LeRobot's
+    defaults are used and every episode keeps its own video file instead.
+    """
+    from lerobot.configs.video import DepthEncoderConfig, RGBEncoderConfig
+
+    rgb_keys = [k for k in source.meta.video_keys if k not in source.meta.depth_keys]
+    depth_keys = [k for k in source.meta.video_keys if k in source.meta.depth_keys]
+    concat = True
+
+    def build(cls, keys):
+        nonlocal concat
+        if not keys:
+            return None
+        infos = [source.meta.features[k].get("info") or {} for k in keys]
+        ids = {(i.get("video.codec"), i.get("video.pix_fmt")) for i in infos}
+        if len(ids) > 1:
+            concat = False
+        try:
+            return cls.from_video_info(infos[0])
+        except (ValueError, TypeError) as exc:
+            logger.warning("Cannot encode like the source (%s); using LeRobot's default encoder.", exc)
+            concat = False
+            return None
+
+    return build(RGBEncoderConfig, rgb_keys), build(DepthEncoderConfig, depth_keys), concat
+
+
+# ---------------------------------------------------------------------------------------------
+# The writer
+# ---------------------------------------------------------------------------------------------
+def staging_dir(out_root: Path) -> Path:
+    """The hidden sibling where a run is built (and resumed from) before it is moved to ``out_root``."""
+    return out_root.parent / f".{out_root.name}.dcoda-partial"
+
+
+def _check_paths(source: SourceDataset, out_root: Path) -> None:
+    src = source.root.resolve()
+    out = out_root.resolve()
+    if out == src or src in out.parents or out in src.parents:
+        raise ValueError(f"Output root {out} overlaps the source dataset {src}; choose a separate --output_root.")
+
+
+def _write_twin(
+    source: SourceDataset,
+    aug: AugmentedEpisode,
+    ep_dir: Path,
+    repo_id: str,
+    encoders: tuple[Any, Any, bool],
+) -> None:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    features = source.features
+    depth_keys = list(source.meta.depth_keys)
+    n = check_episode(aug, features, depth_keys)
+    rgb_enc, depth_enc, _ = encoders
+    ds = LeRobotDataset.create(
+        repo_id,
+        fps=source.fps,
+        features=json.loads(json.dumps(features)),
+        root=ep_dir,
+        robot_type=source.robot_type,
+        use_videos=bool(source.meta.video_keys),
+        rgb_encoder=rgb_enc,
+        depth_encoder=depth_enc,
+        video_backend="pyav",
+    )
+    try:
+        for t in range(n):
+            ds.add_frame(_lerobot_frame(aug, t, features, depth_keys))
+        ds.save_episode()
+    finally:
+        ds.finalize()
+    # LeRobot keeps empty per-camera scratch folders under images/; they are not part of a dataset.
+    shutil.rmtree(ep_dir / "images", ignore_errors=True)
+
+
+def _assemble(
+    source: SourceDataset,
+    twins: list[Path],
+    final_dir: Path,
+    repo_id: str,
+    augmented_only: bool,
+    concatenate_videos: bool,
+) -> None:
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    repo_ids, roots = [], []
+    if not augmented_only:
+        repo_ids.append(source.repo_id)
+        roots.append(source.root)
+    for twin in twins:
+        repo_ids.append(repo_id)
+        roots.append(twin)
+    if not roots:
+        raise ValueError("Nothing to write: no augmented episode was produced and augmented_only is set.")
+    aggregate_datasets(
+        repo_ids=repo_ids,
+        aggr_repo_id=repo_id,
+        roots=roots,
+        aggr_root=final_dir,
+        concatenate_videos=concatenate_videos,
+    )
+
+
+def write_augmented(
+    source: SourceDataset,
+    out_root: str | Path,
+    repo_id: str,
+    augment_episode: Callable[[EpisodeData], AugmentedEpisode | None],
+    *,
+    config: Mapping[str, Any] | None = None,
+    model: Mapping[str, Any] | None = None,
+    augmented_only: bool = False,
+    resume: bool = False,
+    overwrite: bool = False,
+    copy_meta: Sequence[str] = DEFAULT_COPIED_META,
+    progress: bool = True,
+    on_episode_done: Callable[[int, int], None] | None = None,
+) -> WriteResult:
+    """Augment ``source`` episode by episode and write the result as a LeRobot v3 dataset at ``out_root``.
+
+    Args:
+        source: the opened source (:func:`~lerobot_dcoda.dataset.reader.open_source`); its
+            ``episode_indices`` are the episodes to augment, in output order.
+        out_root: output dataset directory; must not exist unless ``resume`` or ``overwrite``.
+        repo_id: the output's repo id.
+        augment_episode: called once per source episode; returns its twin, or None to add no twin
+            (e.g. nothing feasible). It must be deterministic given the episode (derive RNG seeds from
+            ``episode.episode_index``), which is what makes a resumed run identical to an uninterrupted one.
+        config: the full augmentation config, stored in the provenance and part of the resume check.
+        model: model identity, e.g. ``{"id": "bundled", "sha256": "..."}``; same treatment as ``config``.
+        augmented_only: write only the twins (default: all source episodes, then the twins).
+        resume: continue an interrupted run (or return at once if ``out_root`` is already complete).
+        overwrite: replace an existing ``out_root`` (only once the new dataset is complete).
+        copy_meta: side files of the source's ``meta/`` to copy over when present.
+        on_episode_done: called as ``(source_episode, n_done)`` after each twin is committed; for
+            progress reporting and for tests that interrupt a run.
+
+    Returns:
+        a :class:`WriteResult` (counts and the provenance written to ``meta/dcoda.json``).
+    """
+    t0 = time.perf_counter()
+    out_root = Path(out_root).resolve()
+    _check_paths(source, out_root)
+    if resume and overwrite:
+        raise ValueError("resume and overwrite exclude each other: resume continues a run, overwrite starts afresh.")
+    fingerprint = to_plain(
+        {
+            "repo_id": repo_id,
+            "source": source.describe(),
+            "episodes": source.episode_indices,
+            "augmented_only": augmented_only,
+            "layout": source.layout.to_dict(),
+            "config": dict(config or {}),
+            "model": dict(model or {}),
+        }
+    )
+    digest = _digest(fingerprint)
+    stage = staging_dir(out_root)
+
+    if out_root.exists():
+        if resume and (out_root / PROVENANCE).is_file() and not stage.exists():
+            done = read_provenance(out_root)
+            if done.get("fingerprint") != digest:
+                raise ResumeMismatchError(
+                    f"{out_root} is a finished D-CODA dataset made with other inputs; pass --overwrite to replace it."
+                )
+            logger.info("%s is already complete; nothing to resume.", out_root)
+            return _result(out_root, repo_id, done, 0, time.perf_counter() - t0)
+        if not (resume or overwrite):
+            raise OutputExistsError(
+                f"Output dataset directory {out_root} already exists. Pass --resume to continue an interrupted run, "
+                "--overwrite to replace it, or choose another --output_root / --output_repo_id."
+            )
+        if overwrite and any(out_root.iterdir()) and not (out_root / "meta" / "info.json").is_file():
+            raise OutputExistsError(
+                f"{out_root} exists and is not a LeRobot dataset; refusing to overwrite it. Remove it yourself "
+                "or choose another --output_root."
+            )
+    if overwrite and stage.exists():
+        shutil.rmtree(stage)
+
+    episodes_dir = stage / "episodes"
+    state_file = stage / "state.json"
+    if stage.exists() and state_file.is_file():
+        state = json.loads(state_file.read_text())
+        if state.get("fingerprint") != digest:
+            changed = [k for k in fingerprint if _digest(fingerprint[k]) != state.get("parts", {}).get(k)]
+            raise ResumeMismatchError(
+                f"A partial run in {stage} was started with other inputs (differs in: {changed or 'unknown'}); "
+                "resume needs the same source, episodes, config and model. Pass --overwrite to start afresh."
+            )
+        if not resume and not overwrite:
+            raise OutputExistsError(
+                f"An interrupted run exists in {stage}. Pass --resume to continue it or --overwrite to discard it."
+            )
+    else:
+        if stage.exists():
+            shutil.rmtree(stage)  # no state file: nothing committed yet, safe to restart
+        episodes_dir.mkdir(parents=True)
+        _dump(state_file, {"fingerprint": digest, "parts": {k: _digest(v) for k, v in fingerprint.items()}})
+
+    encoders = _encoders(source)
+    records: dict[int, dict[str, Any]] = {}
+    resumed = 0
+    todo: list[int] = []
+    for ep in source.episode_indices:
+        done_dir, skipped = episodes_dir / f"{ep:06d}", episodes_dir / f"{ep:06d}.skipped.json"
+        if done_dir.is_dir() and (done_dir / _EPISODE_PROVENANCE).is_file():
+            records[ep] = json.loads((done_dir / _EPISODE_PROVENANCE).read_text())
+            resumed += 1
+        elif skipped.is_file():
+            records[ep] = json.loads(skipped.read_text())
+            resumed += 1
+        else:
+            shutil.rmtree(episodes_dir / f"{ep:06d}.partial", ignore_errors=True)
+            todo.append(ep)
+    if resumed:
+        logger.info("Resuming: %d episode(s) already done, %d to go.", resumed, len(todo))
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(source.episode_indices), initial=resumed, desc="augment", unit="ep", disable=not progress)
+    frames_done, t_loop = 0, time.perf_counter()
+    try:
+        for ep in todo:
+            episode = source.read_episode(ep)
+            twin = augment_episode(episode)
+            if twin is None:
+                rec = {"source_episode": ep, "augmented": False, "reason": "augment callback returned None"}
+                _dump(episodes_dir / f"{ep:06d}.skipped.json", rec)
+            else:
+                partial = episodes_dir / f"{ep:06d}.partial"
+                _write_twin(source, twin, partial, repo_id, encoders)
+                rec = to_plain(
+                    {
+                        "source_episode": ep,
+                        "augmented": True,
+                        "length": len(twin),
+                        "replaced_frames": twin.replaced_frames,
+                        "info": twin.info,
+                    }
+                )
+                _dump(partial / _EPISODE_PROVENANCE, rec)
+                os.replace(partial, episodes_dir / f"{ep:06d}")  # the commit point of this episode
+            records[ep] = rec
+            frames_done += len(episode)
+            bar.update(1)
+            bar.set_postfix(frames_per_s=f"{frames_done / max(time.perf_counter() - t_loop, 1e-9):.1f}")
+            if on_episode_done is not None:
+                on_episode_done(ep, len(records))
+    finally:
+        bar.close()
+
+    twins = [episodes_dir / f"{ep:06d}" for ep in source.episode_indices if records[ep].get("augmented")]
+    final_dir = stage / "final"
+    shutil.rmtree(final_dir, ignore_errors=True)  # a crash during assembly leaves only derivable files
+    _assemble(source, twins, final_dir, repo_id, augmented_only, encoders[2])
+
+    for name in copy_meta:
+        src_file = source.root / "meta" / name
+        if src_file.is_file():
+            shutil.copy2(src_file, final_dir / "meta" / name)
+    provenance = _provenance(source, fingerprint, digest, records, augmented_only)
+    _dump(final_dir / PROVENANCE, provenance)
+
+    replaced = stage / "replaced"
+    if out_root.exists():
+        os.replace(out_root, replaced)
+    os.replace(final_dir, out_root)
+    shutil.rmtree(stage)
+    result = _result(out_root, repo_id, provenance, resumed, time.perf_counter() - t0)
+    logger.info(
+        "Wrote %s: %d original + %d augmented episodes (%d skipped) in %.1f s.",
+        out_root,
+        result.num_original_episodes,
+        result.num_augmented_episodes,
+        len(result.skipped_source_episodes),
+        result.seconds,
+    )
+    return result
+
+
+def _provenance(
+    source: SourceDataset,
+    fingerprint: dict[str, Any],
+    digest: str,
+    records: dict[int, dict[str, Any]],
+    augmented_only: bool,
+) -> dict[str, Any]:
+    """The ``meta/dcoda.json`` document: inputs, counts, and per output episode where it came from."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        generator = f"lerobot-dcoda {version('lerobot-dcoda')}"
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
+        generator = "lerobot-dcoda"
+    episodes: list[dict[str, Any]] = []
+    if not augmented_only:
+        episodes = [
+            {"episode_index": i, "augmented": False, "source_episode": i} for i in range(source.meta.total_episodes)
+        ]
+    skipped = []
+    for ep in source.episode_indices:
+        rec = records[ep]
+        if rec.get("augmented"):
+            episodes.append({"episode_index": len(episodes), **rec})
+        else:
+            skipped.append(ep)
+    twins = [e for e in episodes if e["augmented"]]
+    return {
+        "format": PROVENANCE_FORMAT,
+        "generator": generator,
+        "fingerprint": digest,
+        "config": fingerprint["config"],
+        "model": fingerprint["model"],
+        "source": fingerprint["source"],
+        "augmented_source_episodes": list(source.episode_indices),
+        "augmented_only": augmented_only,
+        "layout": fingerprint["layout"],
+        "counts": {
+            "original_episodes": len(episodes) - len(twins),
+            "augmented_episodes": len(twins),
+            "replaced_frames": sum(len(e["replaced_frames"]) for e in twins),
+        },
+        "skipped_source_episodes": skipped,
+        "episodes": episodes,
+    }
+
+
+def _result(root: Path, repo_id: str, prov: dict[str, Any], resumed: int, seconds: float) -> WriteResult:
+    counts = prov["counts"]
+    return WriteResult(
+        root=root,
+        repo_id=repo_id,
+        num_original_episodes=counts["original_episodes"],
+        num_augmented_episodes=counts["augmented_episodes"],
+        skipped_source_episodes=list(prov["skipped_source_episodes"]),
+        resumed_episodes=resumed,
+        seconds=seconds,
+        provenance=prov,
+    )
