@@ -41,3 +41,23 @@ class InfoConfig:
     root: str | None = None
     # List the simulator's tasks instead of describing a dataset.
     tasks: bool = False
+
+
+@dataclass
+class EvalConfig:
+    """``lerobot-dcoda eval``: run a trained LeRobot policy in the simulator through ``lerobot-eval``.
+
+    Any other ``--x.y=value`` flag is passed to ``lerobot-eval`` unchanged.
+    """
+
+    # A LeRobot checkpoint directory (…/checkpoints/last/pretrained_model).
+    policy_path: str | None = None
+    task: str = "coordinated_lift_ball"
+    n_episodes: int = 50
+    batch_size: int = 1
+    device: str = "cpu"
+    # Evaluation seeds start here; `record` starts at 0, so keep this above the recorded attempts.
+    seed: int = 100000
+    wrist_size: int = 128
+    front_size: int = 128
+    output_dir: str = "outputs/eval"

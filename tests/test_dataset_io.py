@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lerobot.datasets.feature_utils import features_equal_for_merge
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from gym_dcoda import rig
@@ -421,6 +422,7 @@ def test_writes_originals_and_twins_merge_compatible(sim_ds, sim_written, tmp_pa
     src_ds = LeRobotDataset("local/sim_small", root=sim_ds, video_backend="pyav")
     assert out_ds.meta.total_episodes == 4 and out_ds.meta.total_frames == 40
     assert out_ds.fps == src_ds.fps and out_ds.meta.robot_type == src_ds.meta.robot_type
+    assert features_equal_for_merge(src_ds.meta.features, out_ds.meta.features)
     for key, ft in src_ds.meta.features.items():
         strip = {k: v for k, v in ft.items() if k != "info"}
         assert {k: v for k, v in out_ds.meta.features[key].items() if k != "info"} == strip, key

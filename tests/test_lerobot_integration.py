@@ -86,3 +86,20 @@ def test_lerobot_train_then_lerobot_eval_in_the_simulator(tmp_path):
     assert overall["n_episodes"] == 1
     # A 2-step policy cannot lift the ball in 30 steps: the success flag must say so.
     assert overall["pc_success"] == 0.0
+
+    # The same through `lerobot-dcoda eval`, which adds the plugin flags itself.
+    out = _run(
+        [
+            str(BIN / "lerobot-dcoda"), "eval", "--policy-path", str(policy), "--n-episodes", "1",
+            "--wrist-size", "64", "--front-size", "64", "--env.episode_length=10", "--output-dir", str(tmp_path / "e2"),
+        ],
+        tmp_path,
+    )  # fmt: skip
+    assert "coordinated_lift_ball: pc_success 0.0% over 1 episodes" in out.stdout
+
+
+def test_eval_without_a_policy_is_a_clear_error(tmp_path, capsys):
+    from lerobot_dcoda.cli.main import main
+
+    assert main(["eval", "--policy-path", str(tmp_path / "nope")]) == 1
+    assert "No LeRobot policy" in capsys.readouterr().err

@@ -367,7 +367,18 @@ def write_augmented(
     stage = staging_dir(out_root)
 
     if out_root.exists():
-        if resume and (out_root / PROVENANCE).is_file() and not stage.exists():
+        # Whatever the flags, never replace a directory that is not a dataset (a typo must not cost a thesis).
+        if any(out_root.iterdir()) and not (out_root / "meta" / "info.json").is_file():
+            raise OutputExistsError(
+                f"{out_root} exists and is not a LeRobot dataset; refusing to write over it. Remove it yourself "
+                "or choose another --output_root."
+            )
+        if resume and not stage.exists():
+            if not (out_root / PROVENANCE).is_file():
+                raise OutputExistsError(
+                    f"{out_root} exists but is not a D-CODA output and no interrupted run is waiting in {stage}; "
+                    "nothing to resume. Pass --overwrite to replace it or choose another --output_root."
+                )
             done = read_provenance(out_root)
             if done.get("fingerprint") != digest:
                 raise ResumeMismatchError(
@@ -379,11 +390,6 @@ def write_augmented(
             raise OutputExistsError(
                 f"Output dataset directory {out_root} already exists. Pass --resume to continue an interrupted run, "
                 "--overwrite to replace it, or choose another --output_root / --output_repo_id."
-            )
-        if overwrite and any(out_root.iterdir()) and not (out_root / "meta" / "info.json").is_file():
-            raise OutputExistsError(
-                f"{out_root} exists and is not a LeRobot dataset; refusing to overwrite it. Remove it yourself "
-                "or choose another --output_root."
             )
     if overwrite and stage.exists():
         shutil.rmtree(stage)

@@ -1,0 +1,3 @@
+"""tmp"""
+from .base import *  # noqa
+from . import depth  # noqa

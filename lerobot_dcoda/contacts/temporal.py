@@ -1,0 +1,39 @@
+"""Temporal clean-up of per-frame decisions: debouncing and hysteresis (shared by the detectors)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def runs(flags: np.ndarray) -> list[tuple[int, int, bool]]:
+    """``(start, stop, value)`` of each maximal run of equal values."""
+    flags = np.asarray(flags, bool)
+    if flags.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(flags.astype(np.int8))) + 1
+    starts = np.r_[0, cuts]
+    stops = np.r_[cuts, flags.size]
+    return [(int(s), int(e), bool(flags[s])) for s, e in zip(starts, stops, strict=True)]
+
+
+def debounce(flags: np.ndarray, min_run: int) -> np.ndarray:
+    """Flip interior runs shorter than ``min_run`` frames (single-frame flickers) to their neighbours' value."""
+    out = np.asarray(flags, bool).copy()
+    if min_run <= 1:
+        return out
+    for start, stop, _value in runs(out):
+        if stop - start < min_run and start > 0 and stop < out.size:
+            out[start:stop] = out[start - 1]
+    return out
+
+
+def hysteresis(score: np.ndarray, on: float, off: float) -> np.ndarray:
+    """``score > on`` switches contact on, it stays on until ``score < off`` (``off <= on``)."""
+    if off > on:
+        raise ValueError(f"hysteresis needs off <= on, got on={on}, off={off}.")
+    out = np.zeros(len(score), bool)
+    state = False
+    for t, s in enumerate(np.asarray(score, float)):
+        state = s > on if not state else s >= off
+        out[t] = state
+    return out
