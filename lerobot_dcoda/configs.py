@@ -61,3 +61,41 @@ class EvalConfig:
     wrist_size: int = 128
     front_size: int = 128
     output_dir: str = "outputs/eval"
+
+
+@dataclass
+class AugmentConfig:
+    """``lerobot-dcoda augment``: the D-CODA transform of a bimanual LeRobot dataset."""
+
+    # Source dataset (read locally; with HF_HUB_OFFLINE=1 nothing is downloaded).
+    repo_id: str | None = None
+    root: str | None = None
+    # Output dataset; default repo id: <repo_id>_dcoda, default root: $HF_LEROBOT_HOME/<output_repo_id>.
+    output_repo_id: str | None = None
+    output_root: str | None = None
+    # Novel-view synthesizer: warp (training-free depth reprojection, needs wrist depth), identity
+    # (source images unchanged: relabelling alone), oracle (simulator datasets: true re-render).
+    synthesizer: str = "warp"
+    # The learned model for `dcoda`/`dmd` (not used by the training-free synthesizers, recorded anyway).
+    model: str = "bundled"
+    # Robot profile name or file; default: chosen from the dataset's robot_type.
+    robot_profile: str | None = None
+    # Replace every k-th state by its augmented twin (paper §III-D).
+    k: int = 6
+    seed: int = 0
+    # Contactless rotation bound: "code" (±0.5°, default, see lerobot_dcoda/perturb/config.py), "paper" (±0.5 rad).
+    rotation_bound: str = "code"
+    # Contact decomposition method (`hybrid` = proprioceptive OR depth boundary; see lerobot_dcoda/contacts).
+    contact_method: str = "hybrid"
+    # Source episodes to augment (default: all); all originals are always written unless augmented_only.
+    episodes: list[int] | None = None
+    augmented_only: bool = False
+    resume: bool = False
+    overwrite: bool = False
+    push_to_hub: bool = False
+    private: bool = False
+    # Explicit layout overrides when the dataset's camera / joint names are not recognised.
+    left_wrist_key: str | None = None
+    right_wrist_key: str | None = None
+    left_state_indices: list[int] | None = None
+    right_state_indices: list[int] | None = None

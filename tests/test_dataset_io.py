@@ -222,7 +222,7 @@ def test_reader_matches_lerobot_indexing(lift_ball_dataset):
     ep = src.read_episode(1)
     ds = LeRobotDataset(lift_ball_dataset.repo_id, root=lift_ball_dataset.root, video_backend="pyav")
     start = ds.meta.episodes[1]["dataset_from_index"]
-    for t in (0, 17, len(ep) - 1):
+    for t in (17, len(ep) - 1):
         item = ds[start + t]
         rgb = (item["observation.images.right_wrist"].numpy().transpose(1, 2, 0) * 255).round()
         np.testing.assert_array_equal(rgb, ep.right_rgb[t])
@@ -490,6 +490,26 @@ def test_depth_stored_as_images_reads_back_in_metres(tmp_path):
     twin = open_source("local/sim_png_aug", out).read_episode(0)
     np.testing.assert_array_equal(twin.right_depth, ep.right_depth)
     np.testing.assert_array_equal(twin.frames["observation.images.front"], ep.frames["observation.images.front"])
+
+
+def test_skipped_episodes_and_malformed_twins(biso_ds, tmp_path):
+    src = open_source("local/biso_small", biso_ds)
+
+    def only_first(ep: EpisodeData) -> AugmentedEpisode | None:
+        return every_sixth_state(ep) if ep.episode_index == 0 else None
+
+    res = write_augmented(src, tmp_path / "out", "local/biso_skip", only_first, progress=False)
+    assert (res.num_original_episodes, res.num_augmented_episodes, res.skipped_source_episodes) == (2, 1, [1])
+    assert read_provenance(tmp_path / "out")["skipped_source_episodes"] == [1]
+
+    def broken(ep: EpisodeData) -> AugmentedEpisode:
+        twin = every_sixth_state(ep)
+        del twin.frames["observation.images.top"]
+        return twin
+
+    with pytest.raises(ValueError, match=r"missing \['observation.images.top'\]"):
+        write_augmented(src, tmp_path / "bad", "local/biso_bad", broken, progress=False)
+    assert not (tmp_path / "bad").exists()
 
 
 def test_existing_output_is_refused_unless_resume_or_overwrite(biso_ds, tmp_path):

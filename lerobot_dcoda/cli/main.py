@@ -9,6 +9,7 @@ from .. import __version__
 VERBS = {
     "record": ("lerobot_dcoda.cli.record", "record scripted-expert demos from the simulator as a LeRobotDataset"),
     "info": ("lerobot_dcoda.cli.info", "describe a dataset, or list the simulator's tasks"),
+    "augment": ("lerobot_dcoda.cli.augment", "the D-CODA transform: augmented LeRobotDataset from a bimanual one"),
     "eval": ("lerobot_dcoda.cli.eval", "evaluate a trained LeRobot policy in the simulator (lerobot-eval)"),
 }
 

@@ -52,7 +52,8 @@ def gripper_holding(
 
 def _features(q: np.ndarray, j: int) -> np.ndarray:
     """Regressors of joint ``j``'s tracking error: forward/backward velocity, bias, gravity-like terms."""
-    qp = np.pad(q, ((1, 1), (0, 0)), mode="edge")
+    # linear extrapolation at both ends, so the first/last frame's missing velocity equals its neighbour's
+    qp = np.pad(q, ((1, 1), (0, 0)), mode="reflect", reflect_type="odd") if len(q) > 1 else np.pad(q, ((1, 1), (0, 0)))
     vf, vb = qp[2:, j] - qp[1:-1, j], qp[1:-1, j] - qp[:-2, j]
     cols = [vf, vb, np.ones(len(q))]
     if q.shape[1] >= 4:  # UR/ViperX-like: shoulder, elbow, wrist pitch angles set the gravity torque

@@ -41,8 +41,15 @@ def ssim_map(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return num / den
 
 
-def masked_ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
-    """Mean SSIM over ``mask`` of two RGB (or grey) uint8 images."""
+def masked_ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray, erode_px: int = 0) -> float:
+    """Mean SSIM over ``mask`` of two RGB (or grey) uint8 images.
+
+    ``erode_px`` shrinks the mask first so that the SSIM windows of the pixels averaged do not reach
+    far into the (moving) background next to the gripper.
+    """
+    if erode_px > 0:
+        eroded = cv2.erode(mask.astype(np.uint8), np.ones((2 * erode_px + 1,) * 2, np.uint8)).astype(bool)
+        mask = eroded if eroded.any() else mask
     if a.ndim == 3:
         a = cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_RGB2GRAY)
         b = cv2.cvtColor(np.ascontiguousarray(b), cv2.COLOR_RGB2GRAY)
@@ -56,6 +63,7 @@ class SSIMContacts(ContactMethod):
     """Paper's SSIM method for RGB-only data (see the module docstring)."""
 
     threshold: float = 0.995
+    erode_px: int = 5  # the SSIM window half-width: averaged windows stay on the gripper
     min_run: int = 1
     masks: GripperMasks | None = None
     mask_params: dict = field(default_factory=dict)
@@ -82,7 +90,7 @@ class SSIMContacts(ContactMethod):
             ref = cv2.cvtColor(np.ascontiguousarray(rgb[0]), cv2.COLOR_RGB2GRAY)
             for t in range(n):
                 cur = cv2.cvtColor(np.ascontiguousarray(rgb[t]), cv2.COLOR_RGB2GRAY)
-                score[t, a] = 1.0 - masked_ssim(ref, cur, mask)  # larger = more contact-like
+                score[t, a] = 1.0 - masked_ssim(ref, cur, mask, self.erode_px)  # larger = more contact-like
         flags = score > 1.0 - self.threshold
         flags = np.stack([debounce(flags[:, i], self.min_run) for i in range(2)], axis=1)
         return ContactResult(flags, self.name, score)

@@ -37,7 +37,11 @@ class MissingVideoError(FileNotFoundError):
     """An episode's video file named in the metadata is absent."""
 
 
-class CorruptVideoError(RuntimeError):
+class CorruptDataError(RuntimeError):
+    """A data file exists but cannot be read, or disagrees with the metadata."""
+
+
+class CorruptVideoError(CorruptDataError):
     """A video file exists but does not decode to the frames the metadata promises."""
 
 
@@ -231,11 +235,11 @@ class SourceDataset:
         try:
             table = pq.read_table(path, filters=[("episode_index", "=", episode_index)])
         except Exception as exc:  # pyarrow raises ArrowInvalid / OSError for damaged files
-            raise CorruptVideoError(f"Could not read {path} (episode {episode_index}): {exc}") from exc
+            raise CorruptDataError(f"Could not read {path} (episode {episode_index}): {exc}") from exc
         rows = table.sort_by("frame_index").to_pydict()
         expected = self.episode_length(episode_index)
         if len(rows["frame_index"]) != expected:
-            raise CorruptVideoError(
+            raise CorruptDataError(
                 f"{path} holds {len(rows['frame_index'])} rows of episode {episode_index}, meta/episodes says "
                 f"{expected}; the data files and metadata disagree (re-download the dataset)."
             )
@@ -330,7 +334,7 @@ class SourceDataset:
                     raise ValueError(f"no image data in cell {type(cell).__name__}")
                 arrays.append(np.asarray(img))
             except Exception as exc:
-                raise CorruptVideoError(
+                raise CorruptDataError(
                     f"Could not decode image {key} frame {t} of episode {episode_index} in "
                     f"{self.root / self.meta.get_data_file_path(episode_index)}: {exc}"
                 ) from exc

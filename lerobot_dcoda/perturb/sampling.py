@@ -177,7 +177,10 @@ class PerturbationSampler:
             else:
                 annealed += 1
                 res = dual_annealing(
-                    prob.cost, bounds, maxiter=cfg.anneal_maxiter, x0=x0,
+                    prob.cost,
+                    bounds,
+                    maxiter=cfg.anneal_maxiter,
+                    x0=x0,
                     rng=np.random.default_rng(rng.integers(2**63)),
                     callback=lambda _x, fx, _ctx: bool(fx <= 0.0),
                 )
@@ -190,8 +193,16 @@ class PerturbationSampler:
             ok, viol = self._verify(prob, c, delta)
             if ok:
                 return Perturbation(
-                    "contact_rich", self._camera_transforms(prob, delta), True, delta, "", viol, prob.nfev, rounds,
-                    annealed, time.perf_counter() - t0,
+                    "contact_rich",
+                    self._camera_transforms(prob, delta),
+                    True,
+                    delta,
+                    "",
+                    viol,
+                    prob.nfev,
+                    rounds,
+                    annealed,
+                    time.perf_counter() - t0,
                 )
             prob.tabu.append(c)
             best_c, best_f = None, np.inf
@@ -202,8 +213,16 @@ class PerturbationSampler:
         broken = [k for k, v in viol.items() if v > 0.0] or ["ik"]
         eye = {a: np.eye(4) for a in prob.arms}
         return Perturbation(
-            "contact_rich", eye, False, None, f"no feasible shared translation ({', '.join(broken)} violated)", viol,
-            prob.nfev, rounds, annealed, time.perf_counter() - t0,
+            "contact_rich",
+            eye,
+            False,
+            None,
+            f"no feasible shared translation ({', '.join(broken)} violated)",
+            viol,
+            prob.nfev,
+            rounds,
+            annealed,
+            time.perf_counter() - t0,
         )
 
     def _verify(self, prob: _ContactRichProblem, c: Array, delta: Array) -> tuple[bool, dict[str, float]]:

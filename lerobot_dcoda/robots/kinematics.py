@@ -138,8 +138,11 @@ def _rotvec(rot: torch.Tensor) -> torch.Tensor:
 def _skew(v: torch.Tensor) -> torch.Tensor:
     z = torch.zeros_like(v[..., 0])
     return torch.stack(
-        [torch.stack([z, -v[..., 2], v[..., 1]], -1), torch.stack([v[..., 2], z, -v[..., 0]], -1),
-         torch.stack([-v[..., 1], v[..., 0], z], -1)],
+        [
+            torch.stack([z, -v[..., 2], v[..., 1]], -1),
+            torch.stack([v[..., 2], z, -v[..., 0]], -1),
+            torch.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
         -2,
     )
 

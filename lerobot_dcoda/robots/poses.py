@@ -81,8 +81,11 @@ def skew(v: ArrayLike) -> Array:
     v = np.asarray(v, dtype=np.float64)
     z = np.zeros(v.shape[:-1])
     return np.stack(
-        [np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1),
-         np.stack([-v[..., 1], v[..., 0], z], -1)],
+        [
+            np.stack([z, -v[..., 2], v[..., 1]], -1),
+            np.stack([v[..., 2], z, -v[..., 0]], -1),
+            np.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
         -2,
     )
 

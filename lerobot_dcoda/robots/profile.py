@@ -208,9 +208,7 @@ class RobotProfile:
                     if not 0 <= int(i) < dim:
                         raise ProfileError(f"arm {a.name!r}: {what} index {i} out of range [0, {dim}){where}")
                     if i in used:
-                        raise ProfileError(
-                            f"{what} index {i} is claimed by both {used[i]!r} and {a.name!r}{where}"
-                        )
+                        raise ProfileError(f"{what} index {i} is claimed by both {used[i]!r} and {a.name!r}{where}")
                     used[i] = a.name
             for key in ("base_pose", "end_effector_offset"):
                 try:

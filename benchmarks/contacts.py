@@ -1,0 +1,158 @@
+"""Benchmark of the contact decomposition (issue 3 item 4): precision / recall / F1 of every method
+against the simulator's ground truth (``sim.contact``: a gripper touches a task object) on every task.
+
+    python benchmarks/contacts.py [--episodes 5] [--tasks a,b] [--data /tmp/dcoda_contacts/data]
+
+Episodes are recorded with ``lerobot-dcoda record`` into ``--data`` (reused when already there) and
+decoded once into a cache next to them. Scores are frame-level and pooled over episodes; ``f1`` is
+per frame AND arm (each arm's flag against that arm's truth), ``f1_combined`` is D-CODA's
+decomposition (contact-rich if either arm touches). Writes ``benchmarks/results/contacts.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pickle
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from _common import table, write_result  # noqa: E402
+
+from lerobot_dcoda.contacts import (  # noqa: E402
+    DEFAULT_METHOD,
+    ContactInputs,
+    get_method,
+    precision_recall_f1,
+)
+
+METHODS = ("proprio", "depth", "depth_boundary", "ssim", "hybrid")
+DATA = Path("/tmp/dcoda_contacts/data")
+
+
+def dataset(task: str, n: int, data: Path) -> tuple[list[ContactInputs], list[np.ndarray]]:
+    """Record (or reuse) ``n`` episodes of ``task``; returns contact inputs and per-arm ground truth."""
+    from lerobot_dcoda.configs import RecordConfig
+    from lerobot_dcoda.dataset.reader import open_source
+    from lerobot_dcoda.dataset.record import record
+
+    root = data / f"{task}_n{n}"
+    cache = data / f"{task}_n{n}.decoded.pkl"
+    if cache.is_file() and (root / "meta" / "info.json").is_file():
+        return pickle.loads(cache.read_bytes())
+    if not (root / "meta" / "info.json").is_file():
+        record(
+            RecordConfig(task=task, num_episodes=n, repo_id=f"local/contacts_{task}", root=str(root), overwrite=True)
+        )
+    src = open_source(f"local/contacts_{task}", root)
+    inputs, truth = [], []
+    for ep in src:
+        inputs.append(ContactInputs.from_episode(ep, fps=float(src.fps)))
+        truth.append(ep.frames["sim.contact"] > 0.5)
+    cache.write_bytes(pickle.dumps((inputs, truth)))
+    return inputs, truth
+
+
+def evaluate(method: str, inputs: list[ContactInputs], truth: list[np.ndarray]) -> dict:
+    t0 = time.perf_counter()
+    m = get_method(method).fit(inputs)
+    preds = [m.detect(ep).per_arm for ep in inputs]
+    seconds = time.perf_counter() - t0
+    pred, gt = np.concatenate(preds), np.concatenate(truth)
+    p, r, f = precision_recall_f1(pred, gt)
+    pc, rc, fc = precision_recall_f1(pred.any(1), gt.any(1))
+    return {"precision": p, "recall": r, "f1": f, "precision_combined": pc, "recall_combined": rc,
+            "f1_combined": fc, "ms_per_frame": 1e3 * seconds / len(gt)}  # fmt: skip
+
+
+def proprio_measurements(inputs: list[ContactInputs], truth: list[np.ndarray]) -> dict:
+    """What the proprioceptive thresholds were chosen from: tracking residuals and stalled grip values."""
+    m = get_method("proprio").fit(inputs)
+    res = {True: [], False: []}
+    grip = {True: [], False: []}
+    for ep, gt in zip(inputs, truth, strict=True):
+        for a, arm in enumerate(("left", "right")):
+            r = m.tracking_residual(ep, arm)
+            g, cmd = ep.gripper(arm), ep.gripper(arm, "action")
+            for c in (True, False):
+                sel = gt[:, a] == c
+                res[c].extend(r[sel].tolist())
+                if g is not None and cmd is not None:
+                    grip[c].extend(g[sel & (cmd > 0.5) & (g > 0.1)].round(3).tolist())
+
+    def pct(x: list[float], qs: tuple[float, ...]) -> list[float] | None:
+        return [round(float(v), 4) for v in np.percentile(x, qs)] if x else None
+
+    return {
+        "tracking_residual_rad_free_p50_p99_max": pct(res[False], (50, 99, 100)),
+        "tracking_residual_rad_contact_p10_p50_p90": pct(res[True], (10, 50, 90)),
+        "closed_grip_opening_contact_min_max": pct(grip[True], (0, 100)),
+        "closed_grip_opening_free_values": sorted(set(grip[False]))[-6:],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    import gym_dcoda
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--tasks", default=",".join(gym_dcoda.TASKS))
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--data", type=Path, default=DATA)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    tasks, methods = args.tasks.split(","), args.methods.split(",")
+    args.data.mkdir(parents=True, exist_ok=True)
+    res: dict[str, dict[str, dict]] = {m: {} for m in methods}
+    frames, contact_frac, proprio_meas = {}, {}, {}
+    for task in tasks:
+        inputs, truth = dataset(task, args.episodes, args.data)
+        gt = np.concatenate(truth)
+        frames[task], contact_frac[task] = int(len(gt)), float(gt.mean())
+        proprio_meas[task] = proprio_measurements(inputs, truth)
+        for m in methods:
+            res[m][task] = evaluate(m, inputs, truth)
+            print(f"{task:28s} {m:16s} F1 {res[m][task]['f1']:.3f}", file=sys.stderr)
+    rows = [
+        [m, t, *(f"{res[m][t][k]:.3f}" for k in ("precision", "recall", "f1", "f1_combined")),
+         f"{res[m][t]['ms_per_frame']:.2f}"]
+        for m in methods for t in tasks
+    ]  # fmt: skip
+    print(table(rows, ["method", "task", "precision", "recall", "F1 (per arm)", "F1 (either arm)", "ms/frame"]))
+    mean_f1 = {m: float(np.mean([res[m][t]["f1"] for t in tasks])) for m in methods}
+    min_f1 = {m: float(np.min([res[m][t]["f1"] for t in tasks])) for m in methods}
+    print("\nmean F1:", {m: round(v, 3) for m, v in mean_f1.items()})
+    print("min F1: ", {m: round(v, 3) for m, v in min_f1.items()})
+    failing = [t for t in tasks if DEFAULT_METHOD in res and res[DEFAULT_METHOD][t]["f1"] < 0.95]
+    print(f"default method {DEFAULT_METHOD!r}: F1 >= 0.95 on {len(tasks) - len(failing)}/{len(tasks)} tasks"
+          + (f" (below: {', '.join(failing)})" if failing else ""))  # fmt: skip
+    if not args.no_write:
+        pick = {k: {m: {t: round(res[m][t][k], 4) for t in tasks} for m in methods}
+                for k in ("f1", "precision", "recall", "f1_combined", "precision_combined", "recall_combined",
+                          "ms_per_frame")}  # fmt: skip
+        write_result(
+            "contacts",
+            {
+                **pick,
+                "default_method": DEFAULT_METHOD,
+                "default_meets_0_95_on": [t for t in tasks if t not in failing],
+                "default_below_0_95_on": failing,
+                "mean_f1": mean_f1,
+                "min_f1": min_f1,
+                "episodes_per_task": args.episodes,
+                "frames": frames,
+                "contact_fraction": contact_frac,
+                "proprio_measurements": proprio_meas,
+                "truth": "sim.contact per frame and arm (gripper-object contact in MuJoCo)",
+            },
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,241 @@
+"""Novel-view quality of the synthesizers against the simulator's true perturbed views (issue 4 item 6).
+
+On held-out simulated episodes (recorded here with seeds disjoint from training: the record CLI's default
+seeds start at 0, these at ``--seed``, 10000), every k-th frame gets a perturbation from the real sampler
+(``PerturbConfig()`` defaults, plus the 5 degree and the paper's 0.5 rad rotation ranges) and is relabelled
+by IK; each synthesizer then produces both wrist views from the RECORDED dataset frames (video-compressed
+RGB, quantised depth: what augmentation really sees) and is compared with the ``oracle`` render:
+
+* PSNR / SSIM on the whole image;
+* PSNR on the pixels that change between source and true target (FACTS.md §8: ~72 % do not);
+* PSNR with the arm's own gripper masked out (the scene only);
+
+medians over (frame, arm). ``ceiling`` scores the dataset frame against a clean re-render of the
+unperturbed frame (video compression bounds every method that starts from the dataset's pixels).
+Timing: wall milliseconds per augmented pair (both arms), synthesizing the whole batch at once.
+
+    .venv/bin/python benchmarks/nvs_quality.py                  # ~2-3 min on 2 CPU cores
+    .venv/bin/python benchmarks/nvs_quality.py --episodes 5 --tasks coordinated_lift_ball coordinated_push_box
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import table, write_result  # noqa: E402
+
+RANGES = {"default": "code", "rot5deg": str(math.radians(5.0)), "rot0.5rad": "paper"}
+VARIANTS = {
+    "identity": ("identity", {}),
+    "warp": ("warp", {}),
+    "warp_forward": ("warp", {"method": "forward"}),
+    "warp_mountmask": ("warp", {}),  # gripper mask from the fixed wrist mount (stable depth), as for real data
+}
+
+
+def ensure_dataset(task: str, root: Path, episodes: int, seed: int) -> Path:
+    """Record ``episodes`` expert episodes of ``task`` at ``root`` unless a dataset is already there."""
+    if (root / "meta" / "info.json").is_file():
+        return root
+    from lerobot_dcoda.configs import RecordConfig
+    from lerobot_dcoda.dataset.record import record
+
+    record(RecordConfig(task=task, num_episodes=episodes, repo_id=f"local/nvs_eval_{task}", root=str(root), seed=seed))
+    return root
+
+
+def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], grid: Path | None) -> dict:
+    import gym_dcoda
+    from lerobot_dcoda.dataset.reader import open_source
+    from lerobot_dcoda.perturb.config import PerturbConfig
+    from lerobot_dcoda.perturb.relabel import relabel_episode
+    from lerobot_dcoda.robots.kinematics import BimanualKinematics
+    from lerobot_dcoda.robots.poses import pose_error
+    from lerobot_dcoda.robots.profile import load_profile
+    from lerobot_dcoda.synthesis import SimContext, SynthesisBatch, make_synthesizer, sim_context_from_relabel
+    from lerobot_dcoda.synthesis.masks import episode_gripper_masks, mask_iou, segmentation_gripper_masks
+    from lerobot_dcoda.synthesis.metrics import changed_pixels, psnr, ssim
+
+    src = open_source(f"local/nvs_eval_{task}", root)
+    prof = load_profile("dcoda_bimanual_ur5e")
+    kin = BimanualKinematics(prof)
+    arms = prof.arm_names
+    size = src.meta.features["observation.images.left_wrist"]["shape"][0]
+    env = gym_dcoda.make_env(task, wrist_size=size, depth=True)
+    intr = {a: prof.arm(a).wrist_camera.intrinsics for a in arms}
+    eps = [src.read_episode(e) for e in src.episode_indices[:max_episodes]]
+    synths = {name: make_synthesizer(kind, **kw) for name, (kind, kw) in VARIANTS.items()}
+    oracle = make_synthesizer("oracle")
+    out: dict = {"episodes": len(eps), "by_range": {}}
+    mount_iou: list[float] = []
+    ceiling: list[float] = []
+    for rname in ranges:
+        cfg = PerturbConfig(rotation_bound=RANGES[rname])
+        scores: dict[str, list[tuple[float, float, float, float]]] = {v: [] for v in VARIANTS}
+        secs: dict[str, list[float]] = {v: [] for v in [*VARIANTS, "oracle"]}
+        n_pairs = n_contact = n_dropped = 0
+        for ep in eps:
+            fr = ep.frames
+            state, action = ep.state.astype(np.float64), ep.action.astype(np.float64)
+            sim_state = fr["sim.state"].astype(np.float64)
+            rel = relabel_episode(kin, state, action, fr["sim.contact"] > 0.5, cfg, ep.episode_index)
+            rows = np.flatnonzero(rel.augmented)
+            # the oracle refuses rows whose relabelled joints miss C T by > 1e-4 m (IK accepts up to 1 mm)
+            cam = kin.camera_poses(rel.state[rows])
+            err = np.max([pose_error(cam[a], rel.camera_pose[a][rows])[0] for a in arms], axis=0)
+            n_dropped += int(np.sum(err > oracle.config.pos_tol))
+            rows = rows[err <= oracle.config.pos_tol]
+            if not len(rows):
+                continue
+            n_pairs += len(rows)
+            n_contact += int(rel.contact[rows].sum())
+            images = {a: (ep.left_rgb if a == "left" else ep.right_rgb)[rows] for a in arms}
+            depth_all = {a: ep.left_depth if a == "left" else ep.right_depth for a in arms}
+            depth = {a: depth_all[a][rows] for a in arms}
+            ctx = sim_context_from_relabel(env, rel, rows, sim_state, prof)
+            pert = {a: rel.camera_perturbation[a][rows] for a in arms}
+            truth = oracle(SynthesisBatch(images, pert, dict(intr), depth=dict(depth), sim=ctx))
+            secs["oracle"].append(truth.info["sec_per_pair"])
+            grip = segmentation_gripper_masks(env, sim_state[rows], arms)  # metric mask: the gripper only
+            opening = {a: state[:, prof.arm(a).gripper_state_index] for a in arms}
+            mount = episode_gripper_masks(depth_all, opening)
+            mount_rows = {a: mount[a][rows] for a in arms}
+            if rname == ranges[0]:
+                mount_iou += [mask_iou(mount_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
+                clean = oracle(
+                    SynthesisBatch(
+                        images,
+                        {a: np.tile(np.eye(4), (len(rows), 1, 1)) for a in arms},
+                        dict(intr),
+                        sim=SimContext(
+                            env, sim_state[rows], {a: state[rows][:, prof.arm(a).state_indices] for a in arms}
+                        ),
+                    )
+                )
+                ceiling += [psnr(images[a][i], clean.images[a][i]) for a in arms for i in range(len(rows))]
+            results = {}
+            for name, syn in synths.items():
+                batch = SynthesisBatch(
+                    dict(images),
+                    dict(pert),
+                    dict(intr),
+                    depth=dict(depth),
+                    gripper_masks=dict(mount_rows) if name == "warp_mountmask" else None,
+                    sim=ctx if name != "warp_mountmask" else None,
+                )
+                t0 = time.perf_counter()
+                res = syn(batch)
+                secs[name].append((time.perf_counter() - t0) / len(rows))
+                results[name] = res
+                for a in arms:
+                    for i in range(len(rows)):
+                        o, g, s = res.images[a][i], truth.images[a][i], images[a][i]
+                        scores[name].append(
+                            (psnr(o, g), ssim(o, g), psnr(o, g, changed_pixels(s, g)), psnr(o, g, ~grip[a][i]))
+                        )
+            if grid is not None and rname == ranges[0] and ep is eps[0]:
+                _save_grid(grid, images, results, truth.images, rel.contact[rows], arms)
+        med = {v: np.nanmedian(np.array(s), axis=0) if s else np.full(4, np.nan) for v, s in scores.items()}
+        out["by_range"][rname] = {
+            "rotation_bound": RANGES[rname],
+            "pairs": n_pairs,
+            "contact_rich_pairs": n_contact,
+            "dropped_ik_off_target": n_dropped,
+            "psnr": {v: round(float(m[0]), 3) for v, m in med.items()},
+            "ssim": {v: round(float(m[1]), 4) for v, m in med.items()},
+            "psnr_changed": {v: round(float(m[2]), 3) for v, m in med.items()},
+            "psnr_scene": {v: round(float(m[3]), 3) for v, m in med.items()},
+            "ms_per_pair": {v: round(1000 * float(np.median(s)), 2) for v, s in secs.items() if s},
+        }
+    out["ceiling_psnr_dataset_vs_clean_render"] = round(float(np.median(ceiling)), 3) if ceiling else None
+    out["mount_mask_iou_vs_segmentation"] = round(float(np.median(mount_iou)), 4) if mount_iou else None
+    env.close()
+    return out
+
+
+def _save_grid(path: Path, images: dict, results: dict, truth: dict, contact: np.ndarray, arms: list[str]) -> None:
+    """PNG rows: per sample and arm, source | each variant | oracle (first episode, default range)."""
+    import cv2
+
+    rows = []
+    for i in range(min(4, len(contact))):
+        for a in arms:
+            rows.append(np.concatenate([images[a][i], *[r.images[a][i] for r in results.values()], truth[a][i]], 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.concatenate(rows, 0)[..., ::-1])
+    print(f"grid (source | {' | '.join(results)} | oracle) -> {path}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--tasks", nargs="+", default=["coordinated_lift_ball"])
+    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=10000, help="first recording seed (disjoint from training's 0..)")
+    ap.add_argument("--data-dir", default="/tmp/nvs_eval")
+    ap.add_argument("--ranges", nargs="+", default=list(RANGES), choices=list(RANGES))
+    ap.add_argument("--grid", default="/tmp/nvs_eval/nvs_grid.png", help="PNG grid path ('' to skip)")
+    args = ap.parse_args()
+
+    per_task = {}
+    for task in args.tasks:
+        root = ensure_dataset(task, Path(args.data_dir) / task, args.episodes, args.seed)
+        grid = Path(args.grid.replace(".png", f"_{task}.png")) if args.grid else None
+        per_task[task] = evaluate_task(task, root, args.episodes, args.ranges, grid)
+
+    first = args.ranges[0]
+    variants = list(VARIANTS)
+
+    def pick(key: str, rng: str = first) -> dict:
+        return {v: {t: per_task[t]["by_range"][rng][key][v] for t in per_task} for v in variants}
+
+    for t, res in per_task.items():
+        rows = []
+        for rng, r in res["by_range"].items():
+            for v in variants:
+                rows.append(
+                    [rng, v, r["psnr"][v], r["ssim"][v], r["psnr_changed"][v], r["psnr_scene"][v], r["ms_per_pair"][v]]
+                )
+        print(
+            f"\n{t}: {res['episodes']} held-out episodes; pairs per range "
+            f"{ {k: r['pairs'] for k, r in res['by_range'].items()} }; ceiling (dataset frame vs clean render) "
+            f"{res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount mask IoU {res['mount_mask_iou_vs_segmentation']}"
+        )
+        print(table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "ms/pair"]))
+
+    sec = {
+        v: float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][v] for t in per_task])) / 1000
+        for v in variants
+    }
+    sec["oracle"] = float(np.median([per_task[t]["by_range"][first]["ms_per_pair"]["oracle"] for t in per_task])) / 1000
+    write_result(
+        "nvs_quality",
+        {
+            "what": "median over (frame, arm) vs oracle renders; sources are the recorded (video-compressed) frames",
+            "psnr": pick("psnr"),
+            "ssim": pick("ssim"),
+            "psnr_scene": pick("psnr_scene"),
+            "psnr_changed": pick("psnr_changed"),
+            "by_range": {
+                rng: {k: pick(k, rng) for k in ("psnr", "ssim", "psnr_scene", "psnr_changed")} for rng in args.ranges
+            },
+            "sec_per_pair": {k: round(v, 5) for k, v in sec.items()},
+            "evals_per_pair": {v: 0 for v in [*variants, "oracle"]},
+            "per_task": per_task,
+            "config": {"episodes": args.episodes, "seed": args.seed, "ranges": {r: RANGES[r] for r in args.ranges}},
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,25 @@
+"""``lerobot-dcoda augment --repo-id SRC [--root DIR] --output-repo-id DST [--output-root DIR] ...``."""
+
+from __future__ import annotations
+
+import time
+
+from ..configs import AugmentConfig
+from .args import parse
+
+
+def main(argv: list[str]) -> None:
+    from ..transform import DCodaTransform
+
+    cfg = parse(AugmentConfig, argv, prog="lerobot-dcoda augment")
+    t0 = time.perf_counter()
+    result, stats = DCodaTransform(cfg).run()
+    sec = time.perf_counter() - t0
+    sel = stats["augmented"] + stats["infeasible"] + stats["skipped_nonfinite"]
+    print(
+        f"augmented {cfg.repo_id} -> {result.repo_id} at {result.root}\n"
+        f"  episodes: {result.num_original_episodes} original + {result.num_augmented_episodes} augmented; "
+        f"replaced states {stats['augmented']}/{sel} selected (k={cfg.k}); infeasible kept original "
+        f"{stats['infeasible']}; NaN frames skipped {stats['skipped_nonfinite']}; "
+        f"contact-rich share {stats['contact_frames'] / max(stats['frames'], 1):.0%}; {sec:.0f} s"
+    )

@@ -1,0 +1,236 @@
+"""``warp``: training-free novel views by reprojecting the RGB-D source to the perturbed camera ``C T``.
+
+Why this design (FACTS.md §7, measured in a plain UR5e + 2F-85 scene at 1-2 cm): depth reprojection with
+the gripper pixels kept fixed and holes inpainted from the background reached 32.0 dB / 0.98 SSIM against
+the true view, versus 24.8 dB for copying the source; reprojecting the gripper as scenery scored 18.1 dB,
+worse than doing nothing, because the gripper moves WITH the camera. So:
+
+1. the arm's gripper mask (simulator segmentation or the fixed-mount estimate, :mod:`.masks`), dilated by
+   a pixel to drop anti-aliased gripper/scene mixtures, is excluded from reprojection;
+2. the remaining source pixels are lifted with their depth, moved into the target camera
+   (``X_t = T^-1 X_s``, since ``C' = C T``) and z-buffered into a target depth map;
+3. ``method="backward"`` (default): one-pixel cracks of that depth map are closed and every target pixel
+   samples the source bilinearly at its reprojection, kept only where the source depth there agrees
+   (occlusion test) — sharper than splatting, no cracks; ``method="forward"`` splats the source colours
+   directly (nearest pixel, z-buffer) and leaves cracks to the inpainting;
+4. the gripper pixels are copied from the source unchanged; holes (disocclusions, out-of-view) are
+   inpainted with OpenCV with the gripper itself in the inpainting mask, so that only background colours
+   flow into them.
+
+RGB-only datasets cannot be warped: :class:`~.base.MissingDepthError` says so and points to ``dcoda``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..robots.poses import inverse
+from .base import (
+    Intrinsics,
+    SynthesisBatch,
+    SynthesisInputError,
+    SynthesisResult,
+    Synthesizer,
+    SynthesizerConfig,
+    register_synthesizer,
+)
+from .masks import segmentation_gripper_masks
+
+WARP_METHODS = ("backward", "forward")
+INPAINT_METHODS = {"telea": cv2.INPAINT_TELEA, "ns": cv2.INPAINT_NS}
+
+
+@dataclass
+class WarpConfig(SynthesizerConfig):
+    """Reprojection settings; defaults measured with ``benchmarks/nvs_quality.py``."""
+
+    # "backward": z-buffered target depth, then bilinear sampling of the source; "forward": colour splatting.
+    method: str = "backward"
+    # Pixels of dilation of the gripper mask before reprojection (drops gripper-coloured edge pixels).
+    gripper_dilate_px: int = 1
+    # Occlusion test of the backward warp: the source depth at the reprojected point must agree with the
+    # point's depth within rel * depth + abs (m).
+    depth_tolerance_rel: float = 0.03
+    depth_tolerance_abs: float = 0.005
+    # Crack closing of the target depth (backward): a hole with at least this many of its 8 neighbours
+    # filled takes their largest depth; passes of it.
+    crack_min_neighbours: int = 5
+    crack_passes: int = 2
+    # Hole filling: "telea" or "ns" (OpenCV inpainting, background pixels only), or "none" (holes black).
+    inpaint: str = "telea"
+    inpaint_radius: float = 3.0
+    # Without a gripper mask (none supplied, no simulator) the gripper would be warped as scenery, which is
+    # worse than not augmenting (FACTS.md §7): refuse unless this is switched off.
+    require_gripper_mask: bool = True
+    # Simulator masks: for a contact-rich frame (SimContext.object_shift != 0) the grasped object moves with
+    # both cameras (one shared translation), so it is held fixed in the image too, like the gripper.
+    fix_grasped_objects: bool = True
+    # Depths at or below this (m) are treated as missing (sensor holes read as 0).
+    min_depth: float = 1e-3
+
+    def validate(self) -> None:
+        if self.method not in WARP_METHODS:
+            raise ValueError(f"warp method must be one of {WARP_METHODS}, got {self.method!r}")
+        if self.inpaint not in (*INPAINT_METHODS, "none"):
+            raise ValueError(f"inpaint must be one of {(*INPAINT_METHODS, 'none')}, got {self.inpaint!r}")
+
+
+def _pixel_grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous coordinates of the pixel centres (pixel ``j`` spans ``[j, j + 1)``, the rig's convention)."""
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    return u + 0.5, v + 0.5
+
+
+def _dilate(mask: np.ndarray, px: int) -> np.ndarray:
+    if px <= 0 or not mask.any():
+        return mask
+    k = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    return cv2.dilate(mask.astype(np.uint8), k).astype(bool)
+
+
+def _close_cracks(depth: np.ndarray, min_neighbours: int, passes: int) -> np.ndarray:
+    """Fill one-pixel cracks of a splatted depth map (holes surrounded by data) with the neighbours' max."""
+    d = depth.copy()
+    k = np.ones((3, 3), np.float32)
+    k[1, 1] = 0.0
+    for _ in range(passes):
+        hole = ~np.isfinite(d)
+        if not hole.any():
+            break
+        filled = (~hole).astype(np.float32)
+        count = cv2.filter2D(filled, -1, k, borderType=cv2.BORDER_CONSTANT)
+        zero = np.where(hole, 0.0, d).astype(np.float32)
+        neighbour_max = cv2.dilate(zero, np.ones((3, 3), np.uint8))
+        fix = hole & (count >= min_neighbours) & (neighbour_max > 0)
+        if not fix.any():
+            break
+        d[fix] = neighbour_max[fix]
+    return d
+
+
+def warp_view(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    perturbation: np.ndarray,
+    intr: Intrinsics,
+    gripper: np.ndarray | None,
+    cfg: WarpConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Warp one RGB-D view to the camera ``C T``; returns ``(uint8 (H, W, 3) image, bool (H, W) valid)``.
+
+    ``valid`` is True where the output comes from observed content (reprojected scene or the fixed
+    gripper), False where it was inpainted.
+    """
+    cfg = cfg or WarpConfig()
+    h, w = depth.shape
+    u, v = _pixel_grid(h, w)
+    grip = np.zeros((h, w), bool) if gripper is None else np.asarray(gripper, bool)
+    grip_src = _dilate(grip, cfg.gripper_dilate_px)
+    z = depth.astype(np.float64)
+    scene = ~grip_src & np.isfinite(z) & (z > cfg.min_depth)
+
+    # lift the scene pixels and move them into the target camera: X_t = T^-1 X_s
+    zs = z[scene]
+    pts = np.stack([(u[scene] - intr.cx) / intr.fx * zs, (v[scene] - intr.cy) / intr.fy * zs, zs], axis=1)
+    t_inv = inverse(perturbation)
+    pt = pts @ t_inv[:3, :3].T + t_inv[:3, 3]
+    zt = pt[:, 2]
+    front = zt > cfg.min_depth
+    zt_safe = np.where(front, zt, 1.0)
+    jt = np.floor(intr.fx * pt[:, 0] / zt_safe + intr.cx).astype(np.int64)
+    it = np.floor(intr.fy * pt[:, 1] / zt_safe + intr.cy).astype(np.int64)
+    ok = front & (jt >= 0) & (jt < w) & (it >= 0) & (it < h)
+    lin, zt = (it * w + jt)[ok], zt[ok]
+    order = np.argsort(-zt, kind="stable")  # far first: the nearest point is written last and wins
+    zbuf = np.full(h * w, np.inf)
+    zbuf[lin[order]] = zt[order]
+    zbuf = zbuf.reshape(h, w)
+
+    if cfg.method == "forward":
+        out = np.zeros((h * w, 3), np.uint8)
+        out[lin[order]] = rgb[scene][ok][order]
+        out = out.reshape(h, w, 3)
+        valid = np.isfinite(zbuf)
+    else:
+        zmap = _close_cracks(zbuf, cfg.crack_min_neighbours, cfg.crack_passes)
+        have = np.isfinite(zmap)
+        zz = np.where(have, zmap, 1.0)
+        xt = np.stack([(u - intr.cx) / intr.fx * zz, (v - intr.cy) / intr.fy * zz, zz], axis=-1)
+        tp = np.asarray(perturbation, np.float64)
+        xs = xt @ tp[:3, :3].T + tp[:3, 3]
+        zsrc = xs[..., 2]
+        zsrc_safe = np.where(zsrc > cfg.min_depth, zsrc, 1.0)
+        map_x = (intr.fx * xs[..., 0] / zsrc_safe + intr.cx - 0.5).astype(np.float32)
+        map_y = (intr.fy * xs[..., 1] / zsrc_safe + intr.cy - 0.5).astype(np.float32)
+        out = cv2.remap(rgb, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        d_at = cv2.remap(z.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        g_at = cv2.remap(grip_src.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        inside = (map_x >= -0.5) & (map_x <= w - 0.5) & (map_y >= -0.5) & (map_y <= h - 0.5)
+        agree = np.abs(d_at - zsrc) <= cfg.depth_tolerance_rel * zsrc + cfg.depth_tolerance_abs
+        valid = have & (zsrc > cfg.min_depth) & inside & agree & (g_at == 0)
+
+    valid = valid & ~grip
+    out = np.where(valid[..., None], out, 0).astype(np.uint8)
+    holes = ~valid & ~grip
+    if cfg.inpaint != "none" and holes.any():
+        # the gripper is part of the inpainting mask so that no gripper colour bleeds into the holes
+        mask = (holes | grip).astype(np.uint8)
+        if mask.all():
+            out[:] = 0
+        else:
+            out = cv2.inpaint(out, mask, cfg.inpaint_radius, INPAINT_METHODS[cfg.inpaint])
+    out[grip] = rgb[grip]
+    return out, valid | grip
+
+
+@register_synthesizer("warp", WarpConfig)
+class WarpSynthesizer(Synthesizer):
+    """Depth reprojection with the gripper fixed and background-only hole filling (see the module docstring)."""
+
+    needs_depth = True
+    config: WarpConfig
+
+    def _gripper_masks(self, batch: SynthesisBatch) -> dict[str, np.ndarray | None]:
+        given = batch.gripper_masks or {}
+        missing = [a for a in batch.arms if a not in given]
+        masks: dict[str, np.ndarray | None] = {a: given[a] for a in batch.arms if a in given}
+        if missing and batch.sim is not None:
+            ctx = batch.sim
+            moving = None
+            if self.config.fix_grasped_objects and ctx.object_shift is not None:
+                moving = np.any(np.asarray(ctx.object_shift) != 0, axis=1)
+            seg = segmentation_gripper_masks(
+                ctx.env, ctx.sim_state, missing, {a: ctx.camera(a) for a in missing}, moving, ctx.objects
+            )
+            masks.update(seg)
+        elif missing and self.config.require_gripper_mask:
+            raise SynthesisInputError(
+                f"warp needs gripper masks for {missing}: the gripper moves with the wrist camera and must stay "
+                "fixed in the image (warping it as scenery is worse than not augmenting, FACTS.md §7). Pass "
+                "batch.gripper_masks (e.g. lerobot_dcoda.synthesis.masks.episode_gripper_masks from the episode's "
+                "depth, or your own segmentation), a SimContext for simulator data, or set "
+                "require_gripper_mask=False to warp without one."
+            )
+        for a in missing:
+            masks.setdefault(a, None)
+        return masks
+
+    def _synthesize(self, batch: SynthesisBatch, rng: np.random.Generator) -> SynthesisResult:
+        self.config.validate()
+        assert batch.depth is not None  # checked by Synthesizer.check
+        masks = self._gripper_masks(batch)
+        images: dict[str, np.ndarray] = {}
+        valid: dict[str, np.ndarray] = {}
+        for arm in batch.arms:
+            src, dep, tp, k = batch.images[arm], batch.depth[arm], batch.perturbations[arm], batch.intrinsics[arm]
+            m = masks[arm]
+            outs = [
+                warp_view(src[i], dep[i], tp[i], k, None if m is None else m[i], self.config) for i in range(len(src))
+            ]
+            images[arm] = np.stack([o[0] for o in outs])
+            valid[arm] = np.stack([o[1] for o in outs])
+        fill = {a: float(1.0 - valid[a].mean()) for a in batch.arms}
+        return SynthesisResult(images=images, valid=valid, info={"inpainted_fraction": fill})
