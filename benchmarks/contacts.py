@@ -43,19 +43,21 @@ def dataset(task: str, n: int, data: Path) -> tuple[list[ContactInputs], list[np
 
     root = data / f"{task}_n{n}"
     cache = data / f"{task}_n{n}.decoded.pkl"
-    if cache.is_file() and (root / "meta" / "info.json").is_file():
-        return pickle.loads(cache.read_bytes())
     if not (root / "meta" / "info.json").is_file():
-        record(
-            RecordConfig(task=task, num_episodes=n, repo_id=f"local/contacts_{task}", root=str(root), overwrite=True)
-        )
-    src = open_source(f"local/contacts_{task}", root)
-    inputs, truth = [], []
-    for ep in src:
-        inputs.append(ContactInputs.from_episode(ep, fps=float(src.fps)))
-        truth.append(ep.frames["sim.contact"] > 0.5)
-    cache.write_bytes(pickle.dumps((inputs, truth)))
-    return inputs, truth
+        cfg = RecordConfig(task=task, num_episodes=n, repo_id=f"local/contacts_{task}", root=str(root), overwrite=True)
+        record(cfg)
+        cache.unlink(missing_ok=True)
+    if not cache.is_file():  # plain arrays, so the cache survives changes to the contacts package
+        src = open_source(f"local/contacts_{task}", root)
+        plain = []
+        for ep in src:
+            x = ContactInputs.from_episode(ep, fps=float(src.fps))
+            fields = {k: getattr(x, k) for k in ("state", "action", "arms", "rgb", "depth", "fps", "episode_index")}
+            plain.append({**fields, "truth": ep.frames["sim.contact"] > 0.5})
+        cache.write_bytes(pickle.dumps(plain))
+    plain = pickle.loads(cache.read_bytes())
+    truth = [p.pop("truth") for p in plain]
+    return [ContactInputs(**p) for p in plain], truth
 
 
 def evaluate(method: str, inputs: list[ContactInputs], truth: list[np.ndarray]) -> dict:

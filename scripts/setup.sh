@@ -36,7 +36,11 @@ fi
 echo "Installed: $(.venv/bin/lerobot-dcoda --version) into .venv"
 
 if [ -z "${SKIP_MAIN_JOB:-}" ]; then
-  # Main job on the embedded default: a small demonstration dataset from the simulator.
+  # Main job on the embedded default: record a small demonstration dataset in the simulator, then
+  # augment it with D-CODA (training-free `warp` synthesizer until the bundled model lands).
   HF_HUB_OFFLINE=1 .venv/bin/lerobot-dcoda record --task coordinated_lift_ball --num-episodes 3 \
     --repo-id local/dcoda_demo --root outputs/dcoda_demo --overwrite
+  HF_HUB_OFFLINE=1 .venv/bin/lerobot-dcoda augment --repo-id local/dcoda_demo --root outputs/dcoda_demo \
+    --output-repo-id local/dcoda_demo_augmented --output-root outputs/dcoda_demo_augmented --overwrite
+  HF_HUB_OFFLINE=1 .venv/bin/lerobot-dcoda info --repo-id local/dcoda_demo_augmented --root outputs/dcoda_demo_augmented
 fi

@@ -175,7 +175,7 @@ def live_episode():
     expert = env.task.make_expert(env)
     frames = []
     for _ in range(8):
-        frames.append((env.sim_state(), obs["agent_pos"].astype(np.float64), obs))
+        frames.append((env.sim_state(), np.concatenate([env.data.qpos[env.arm_qpos_adr[a]] for a in ARMS]), obs))
         obs, *_ = env.step(expert.act())
     yield env, frames
     env.close()
@@ -187,7 +187,7 @@ def _oracle_batch(env, frames, perts: dict[str, np.ndarray], joints: dict[str, n
     prof = load_profile("dcoda_bimanual_ur5e")
     states = np.stack([f[0] for f in frames])
     if joints is None:
-        joints = {a: np.stack([f[1][prof.arm(a).state_indices] for f in frames]) for a in ARMS}
+        joints = {a: np.stack([f[1][6 * k : 6 * k + 6] for f in frames]) for k, a in enumerate(ARMS)}
     return SynthesisBatch(
         images={a: np.stack([f[2]["pixels"][f"{a}_wrist"] for f in frames]) for a in ARMS},
         perturbations=perts,
@@ -217,7 +217,7 @@ def test_oracle_camera_lands_on_c_t_and_wrong_joints_are_refused(live_episode) -
     env, frames = live_episode
     prof = load_profile("dcoda_bimanual_ur5e")
     kin = BimanualKinematics(prof)
-    state = np.stack([f[1] for f in frames])
+    state = np.stack([f[2]["agent_pos"] for f in frames]).astype(np.float64)
     rel = relabel_episode(kin, state, state.copy(), None, PerturbConfig(replace_every=2), 0)
     rows = np.flatnonzero(rel.augmented)
     assert len(rows) >= 3

@@ -37,4 +37,11 @@ def describe(repo_id: str, root: str | Path | None) -> str:
         rec = json.loads((root / RECORD_META).read_text())
         n_ok = sum(a["success"] for a in rec["attempts"])
         lines.append(f"recorded  task {rec['config']['task']}: expert success {n_ok}/{len(rec['attempts'])} attempts")
+    if (root / "meta" / "dcoda.json").exists():
+        prov = json.loads((root / "meta" / "dcoda.json").read_text())
+        aug = prov.get("config", {}).get("augment", {})
+        lines.append(
+            f"augmented D-CODA from {prov.get('source', {}).get('repo_id')} with synthesizer {aug.get('synthesizer')!r}"
+            f" (k={aug.get('k')}, seed={aug.get('seed')}): {json.dumps(prov.get('counts', {}))} (meta/dcoda.json)"
+        )
     return "\n".join(lines)

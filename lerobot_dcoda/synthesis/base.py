@@ -90,7 +90,8 @@ class SimContext:
 
     ``env`` is a ``gym_dcoda`` environment of the dataset's task, rendering wrist images of the batch's
     size. Per sample ``i``: ``sim_state[i]`` is the recorded ``sim.state``; ``joints[arm][i]`` the arm's
-    relabelled joints (IK of ``E' = C T C^-1 E``, from :func:`lerobot_dcoda.perturb.relabel.relabel_episode`);
+    relabelled joints (IK of ``E' = C T C^-1 E``, from :func:`lerobot_dcoda.perturb.relabel.relabel_episode`;
+    None: the arms stay exactly as recorded, for ``T = I``);
     ``object_shift[i]`` the world translation applied to the jointly grasped objects (the shared
     contact-rich translation Δ, zeros for contactless frames); ``source_camera_pose[arm][i]`` the ``C``
     the perturbation was sampled for (default: the camera pose at the recorded state). ``objects`` names
@@ -99,7 +100,7 @@ class SimContext:
 
     env: Any
     sim_state: np.ndarray
-    joints: dict[str, np.ndarray]
+    joints: dict[str, np.ndarray] | None = None
     object_shift: np.ndarray | None = None
     source_camera_pose: dict[str, np.ndarray] | None = None
     objects: Sequence[str] | None = None
@@ -113,7 +114,7 @@ class SimContext:
         return replace(
             self,
             sim_state=self.sim_state[idx],
-            joints={a: v[idx] for a, v in self.joints.items()},
+            joints=None if self.joints is None else {a: v[idx] for a, v in self.joints.items()},
             object_shift=None if self.object_shift is None else self.object_shift[idx],
             source_camera_pose=None
             if self.source_camera_pose is None

@@ -87,7 +87,7 @@ class OracleSynthesizer(Synthesizer):
                     else env.camera_pose(ctx.camera(a))
                     for a in arms
                 }
-                for a in arms:
+                for a in arms if ctx.joints is not None else ():
                     env.data.qpos[env.arm_qpos_adr[a]] = ctx.joints[a][i]
                 if ctx.object_shift is not None and np.any(ctx.object_shift[i]):
                     for adr in obj_adr:

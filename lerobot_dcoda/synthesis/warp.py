@@ -91,24 +91,47 @@ def _dilate(mask: np.ndarray, px: int) -> np.ndarray:
     return cv2.dilate(mask.astype(np.uint8), k).astype(bool)
 
 
-def _close_cracks(depth: np.ndarray, min_neighbours: int, passes: int) -> np.ndarray:
-    """Fill one-pixel cracks of a splatted depth map (holes surrounded by data) with the neighbours' max."""
-    d = depth.copy()
-    k = np.ones((3, 3), np.float32)
-    k[1, 1] = 0.0
+_NEIGHBOURS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
+
+
+def _shift(a: np.ndarray, dy: int, dx: int, fill: float) -> np.ndarray:
+    """``out[y, x] = a[y + dy, x + dx]`` (``fill`` outside)."""
+    out = np.full_like(a, fill)
+    h, w = a.shape
+    out[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)] = a[
+        max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)
+    ]
+    return out
+
+
+def _close_cracks(
+    depth: np.ndarray, labels: np.ndarray, min_neighbours: int, passes: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fill one-pixel cracks of a splatted depth map (holes surrounded by data) with the farthest neighbour.
+
+    The farthest, because at an occlusion edge the crack belongs to the background (the foreground was
+    splatted over it); the occlusion test of the backward warp rejects a wrong guess. Labels follow.
+    """
+    d, lab = depth.copy(), labels.copy()
     for _ in range(passes):
         hole = ~np.isfinite(d)
         if not hole.any():
             break
-        filled = (~hole).astype(np.float32)
-        count = cv2.filter2D(filled, -1, k, borderType=cv2.BORDER_CONSTANT)
-        zero = np.where(hole, 0.0, d).astype(np.float32)
-        neighbour_max = cv2.dilate(zero, np.ones((3, 3), np.uint8))
-        fix = hole & (count >= min_neighbours) & (neighbour_max > 0)
+        count = np.zeros(d.shape, np.int32)
+        best = np.full(d.shape, -np.inf)
+        best_lab = np.zeros_like(lab)
+        for dy, dx in _NEIGHBOURS:
+            nd = _shift(d, dy, dx, np.inf)
+            ok = np.isfinite(nd)
+            count += ok
+            better = ok & (nd > best)
+            best = np.where(better, nd, best)
+            best_lab = np.where(better, _shift(lab, dy, dx, 0), best_lab)
+        fix = hole & (count >= min_neighbours)
         if not fix.any():
             break
-        d[fix] = neighbour_max[fix]
-    return d
+        d[fix], lab[fix] = best[fix], best_lab[fix]
+    return d, lab
 
 
 def warp_view(
@@ -118,11 +141,16 @@ def warp_view(
     intr: Intrinsics,
     gripper: np.ndarray | None,
     cfg: WarpConfig | None = None,
+    part_labels: np.ndarray | None = None,
+    part_motions: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Warp one RGB-D view to the camera ``C T``; returns ``(uint8 (H, W, 3) image, bool (H, W) valid)``.
 
     ``valid`` is True where the output comes from observed content (reprojected scene or the fixed
-    gripper), False where it was inpainted.
+    gripper), False where it was inpainted. Optional scene motion: ``part_labels`` ``int (H, W)`` assigns
+    each source pixel a rigid part, ``part_motions`` ``(L, 4, 4)`` moves part ``l`` in the SOURCE camera
+    frame (``X -> A_l X``; part 0 static, ``A_0 = I``): e.g. the other arm, which the other perturbation
+    moves, or a grasped object under a shared translation.
     """
     cfg = cfg or WarpConfig()
     h, w = depth.shape
@@ -131,19 +159,27 @@ def warp_view(
     grip_src = _dilate(grip, cfg.gripper_dilate_px)
     z = depth.astype(np.float64)
     scene = ~grip_src & np.isfinite(z) & (z > cfg.min_depth)
-
-    # lift the scene pixels and move them into the target camera: X_t = T^-1 X_s
-    zs = z[scene]
-    pts = np.stack([(u[scene] - intr.cx) / intr.fx * zs, (v[scene] - intr.cy) / intr.fy * zs, zs], axis=1)
     t_inv = inverse(perturbation)
-    pt = pts @ t_inv[:3, :3].T + t_inv[:3, 3]
+    if part_labels is None or part_motions is None:
+        labels = np.zeros((h, w), np.int64)
+        fwd = t_inv[None]  # (1, 4, 4): source camera -> target camera
+    else:
+        labels = np.asarray(part_labels, np.int64)
+        fwd = t_inv[None] @ np.asarray(part_motions, np.float64)  # X_t = T^-1 A_l X_s
+
+    # lift the scene pixels and move them into the target camera
+    zs = z[scene]
+    lab = labels[scene]
+    pts = np.stack([(u[scene] - intr.cx) / intr.fx * zs, (v[scene] - intr.cy) / intr.fy * zs, zs], axis=1)
+    rot, trans = fwd[lab, :3, :3], fwd[lab, :3, 3]
+    pt = np.einsum("nij,nj->ni", rot, pts) + trans if len(fwd) > 1 else pts @ rot[0].T + trans[0]
     zt = pt[:, 2]
     front = zt > cfg.min_depth
     zt_safe = np.where(front, zt, 1.0)
     jt = np.floor(intr.fx * pt[:, 0] / zt_safe + intr.cx).astype(np.int64)
     it = np.floor(intr.fy * pt[:, 1] / zt_safe + intr.cy).astype(np.int64)
     ok = front & (jt >= 0) & (jt < w) & (it >= 0) & (it < h)
-    lin, zt = (it * w + jt)[ok], zt[ok]
+    lin, zt, lab = (it * w + jt)[ok], zt[ok], lab[ok]
     order = np.argsort(-zt, kind="stable")  # far first: the nearest point is written last and wins
     zbuf = np.full(h * w, np.inf)
     zbuf[lin[order]] = zt[order]
@@ -155,12 +191,17 @@ def warp_view(
         out = out.reshape(h, w, 3)
         valid = np.isfinite(zbuf)
     else:
-        zmap = _close_cracks(zbuf, cfg.crack_min_neighbours, cfg.crack_passes)
+        tlab = np.zeros(h * w, np.int64)
+        tlab[lin[order]] = lab[order]
+        zmap, tlab = _close_cracks(zbuf, tlab.reshape(h, w), cfg.crack_min_neighbours, cfg.crack_passes)
         have = np.isfinite(zmap)
         zz = np.where(have, zmap, 1.0)
         xt = np.stack([(u - intr.cx) / intr.fx * zz, (v - intr.cy) / intr.fy * zz, zz], axis=-1)
-        tp = np.asarray(perturbation, np.float64)
-        xs = xt @ tp[:3, :3].T + tp[:3, 3]
+        back = np.linalg.inv(fwd)  # target camera -> source camera, per part
+        if len(back) > 1:
+            xs = np.einsum("hwij,hwj->hwi", back[tlab, :3, :3], xt) + back[tlab, :3, 3]
+        else:
+            xs = xt @ back[0, :3, :3].T + back[0, :3, 3]
         zsrc = xs[..., 2]
         zsrc_safe = np.where(zsrc > cfg.min_depth, zsrc, 1.0)
         map_x = (intr.fx * xs[..., 0] / zsrc_safe + intr.cx - 0.5).astype(np.float32)
@@ -171,6 +212,11 @@ def warp_view(
         inside = (map_x >= -0.5) & (map_x <= w - 0.5) & (map_y >= -0.5) & (map_y <= h - 0.5)
         agree = np.abs(d_at - zsrc) <= cfg.depth_tolerance_rel * zsrc + cfg.depth_tolerance_abs
         valid = have & (zsrc > cfg.min_depth) & inside & agree & (g_at == 0)
+        if len(back) > 1:  # the sampled source pixel must belong to the part the target pixel was given
+            l_at = cv2.remap(
+                labels.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+            )
+            valid &= l_at.astype(np.int64) == tlab
 
     valid = valid & ~grip
     out = np.where(valid[..., None], out, 0).astype(np.uint8)

@@ -1,0 +1,126 @@
+"""`lerobot-dcoda augment` end to end on a recorded simulator dataset (real decoding, IK, synthesis, writing)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_dcoda.cli.main import main
+from lerobot_dcoda.configs import AugmentConfig
+from lerobot_dcoda.robots.kinematics import BimanualKinematics
+from lerobot_dcoda.robots.poses import pose_error
+from lerobot_dcoda.robots.profile import profile_for_robot_type
+from lerobot_dcoda.transform import DCodaTransform
+
+
+def _tree_hash(root: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(p for p in root.rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module")
+def augmented(lift_ball_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("aug") / "warp"
+    before = _tree_hash(Path(lift_ball_dataset.root))
+    cfg = AugmentConfig(
+        repo_id=lift_ball_dataset.repo_id, root=lift_ball_dataset.root, output_root=str(out), synthesizer="warp"
+    )
+    result, stats = DCodaTransform(cfg).run()
+    assert _tree_hash(Path(lift_ball_dataset.root)) == before, "the source dataset must never be modified"
+    return cfg, result, stats
+
+
+def test_output_holds_originals_and_twins_with_source_features(lift_ball_dataset, augmented):
+    cfg, result, stats = augmented
+    src = LeRobotDataset(lift_ball_dataset.repo_id, root=lift_ball_dataset.root, video_backend="pyav")
+    out = LeRobotDataset(result.repo_id, root=result.root, video_backend="pyav")
+    assert out.meta.total_episodes == 2 * src.meta.total_episodes
+    assert out.num_frames == 2 * src.num_frames
+    assert out.fps == src.fps and out.meta.robot_type == src.meta.robot_type
+    assert out.meta.features.keys() == src.meta.features.keys()
+    assert out.meta.features["observation.state"]["names"] == src.meta.features["observation.state"]["names"]
+    n0 = src.meta.episodes[0]["length"]
+    selected = len(range(0, n0, cfg.k)) + len(range(0, src.meta.episodes[1]["length"], cfg.k))
+    assert stats["augmented"] + stats["infeasible"] == selected
+    assert stats["augmented"] >= 0.9 * selected
+
+
+def test_every_kth_state_replaced_and_rigidly_consistent(lift_ball_dataset, augmented):
+    """Replaced rows: new joints whose FK camera pose is the perturbed C·T recorded in provenance; others untouched."""
+    cfg, result, _ = augmented
+    src = LeRobotDataset(lift_ball_dataset.repo_id, root=lift_ball_dataset.root, video_backend="pyav")
+    out = LeRobotDataset(result.repo_id, root=result.root, video_backend="pyav")
+    prov = json.loads((Path(result.root) / "meta" / "dcoda.json").read_text())
+    twin = next(e for e in prov["episodes"] if e.get("source_episode") == 0 and e.get("augmented"))
+    replaced = {r["frame_index"]: r for r in twin["replaced_frames"]}
+    assert replaced and all(t % cfg.k == 0 for t in replaced)
+    start = out.meta.episodes[twin["episode_index"]]["dataset_from_index"]
+    kin = BimanualKinematics(profile_for_robot_type(src.meta.robot_type))
+    for t in range(src.meta.episodes[0]["length"]):
+        a, b = src[t], out[start + t]
+        ds = np.abs(a["observation.state"].numpy() - b["observation.state"].numpy()).max()
+        np.testing.assert_array_equal(a["action"].numpy(), b["action"].numpy())  # absolute targets kept
+        if t not in replaced:
+            assert ds == 0.0, t
+            continue
+        assert ds > 1e-4, t
+        poses = kin.poses(b["observation.state"].numpy()[None].astype(np.float64), ("camera",))
+        for arm in ("left", "right"):
+            c_src = src[t][f"sim.camera_pose.{arm}_wrist"].numpy().reshape(4, 4).astype(np.float64)
+            target = c_src @ np.asarray(replaced[t][arm]["T"])
+            pos, rot = pose_error(poses[arm]["camera"][0], target)
+            assert pos < 2e-3 and rot < 2e-2, (t, arm, pos, rot)
+            move = np.linalg.norm(target[:3, 3] - c_src[:3, 3])
+            assert 0.009 < move < 0.021, (t, arm, move)  # the 1-2 cm translation of the paper
+
+
+def test_contact_rich_frames_share_one_world_translation(lift_ball_dataset, augmented):
+    _, result, _ = augmented
+    src = LeRobotDataset(lift_ball_dataset.repo_id, root=lift_ball_dataset.root, video_backend="pyav")
+    prov = json.loads((Path(result.root) / "meta" / "dcoda.json").read_text())
+    checked = 0
+    for ep in prov["episodes"]:
+        if not ep.get("augmented"):
+            continue
+        start = src.meta.episodes[ep["source_episode"]]["dataset_from_index"]
+        for r in ep["replaced_frames"]:
+            if not r["contact"]:
+                continue
+            moves = []
+            for arm in ("left", "right"):
+                c = src[start + r["frame_index"]][f"sim.camera_pose.{arm}_wrist"].numpy().reshape(4, 4)
+                moves.append((c.astype(np.float64) @ np.asarray(r[arm]["T"]))[:3, 3] - c[:3, 3])
+            np.testing.assert_allclose(moves[0], moves[1], atol=1e-5)
+            checked += 1
+    assert checked > 0, "lift-ball episodes have contact-rich replaced frames"
+
+
+def test_identity_keeps_images_and_output_exists_is_refused(lift_ball_dataset, tmp_path, capsys):
+    out = tmp_path / "id"
+    args = ["augment", "--repo-id", lift_ball_dataset.repo_id, "--root", lift_ball_dataset.root]
+    args += ["--output-root", str(out), "--synthesizer", "identity", "--episodes", "[0]", "--augmented-only"]
+    assert main(args) == 0
+    assert "augmented" in capsys.readouterr().out
+    ds = LeRobotDataset("x", root=out, video_backend="pyav")
+    assert ds.meta.total_episodes == 1
+    assert main(args) == 1
+    assert "exists" in capsys.readouterr().err
+
+
+def test_warp_needs_depth(tmp_path, capsys):
+    from lerobot_dcoda.configs import RecordConfig
+    from lerobot_dcoda.dataset.record import record
+
+    root = tmp_path / "rgb"
+    record(RecordConfig(num_episodes=1, repo_id="local/rgb", root=str(root), depth=False, sim_ground_truth=False))
+    rc = main(["augment", "--repo-id", "local/rgb", "--root", str(root), "--output-root", str(tmp_path / "o")])
+    assert rc == 1
+    assert "needs wrist depth" in capsys.readouterr().err
