@@ -30,6 +30,7 @@ from lerobot_dcoda.contacts import (  # noqa: E402
     get_method,
     precision_recall_f1,
 )
+from lerobot_dcoda.contacts.temporal import runs  # noqa: E402
 
 METHODS = ("proprio", "depth", "depth_boundary", "ssim", "hybrid")
 DATA = Path("/tmp/dcoda_contacts/data")
@@ -60,6 +61,25 @@ def dataset(task: str, n: int, data: Path) -> tuple[list[ContactInputs], list[np
     return [ContactInputs(**p) for p in plain], truth
 
 
+def tolerant_scores(pred: np.ndarray, truth: np.ndarray, gap: int = 2, slack: int = 1) -> tuple[float, float, float]:
+    """Diagnostic only: P/R/F1 after closing ground-truth gaps of <= ``gap`` frames (chattering contact while
+    pushing) and ignoring frames within ``slack`` of a ground-truth on/off switch (onset ambiguity)."""
+    keep, gt_all, pr_all = [], [], []
+    for a in range(truth.shape[1]):
+        gt = truth[:, a].copy()
+        for start, stop, value in runs(gt):
+            if not value and stop - start <= gap and start > 0 and stop < len(gt):
+                gt[start:stop] = True
+        near = np.zeros(len(gt), bool)
+        for s in np.flatnonzero(np.diff(gt.astype(np.int8))) + 1:
+            near[max(0, s - slack) : s + slack] = True
+        keep.append(~near)
+        gt_all.append(gt)
+        pr_all.append(pred[:, a])
+    k = np.concatenate(keep)
+    return precision_recall_f1(np.concatenate(pr_all)[k], np.concatenate(gt_all)[k])
+
+
 def evaluate(method: str, inputs: list[ContactInputs], truth: list[np.ndarray]) -> dict:
     t0 = time.perf_counter()
     m = get_method(method).fit(inputs)
@@ -68,8 +88,9 @@ def evaluate(method: str, inputs: list[ContactInputs], truth: list[np.ndarray]) 
     pred, gt = np.concatenate(preds), np.concatenate(truth)
     p, r, f = precision_recall_f1(pred, gt)
     pc, rc, fc = precision_recall_f1(pred.any(1), gt.any(1))
+    ft = tolerant_scores(pred, gt)[2]
     return {"precision": p, "recall": r, "f1": f, "precision_combined": pc, "recall_combined": rc,
-            "f1_combined": fc, "ms_per_frame": 1e3 * seconds / len(gt)}  # fmt: skip
+            "f1_combined": fc, "f1_tolerant": ft, "ms_per_frame": 1e3 * seconds / len(gt)}  # fmt: skip
 
 
 def proprio_measurements(inputs: list[ContactInputs], truth: list[np.ndarray]) -> dict:
@@ -121,11 +142,13 @@ def main(argv: list[str] | None = None) -> int:
             res[m][task] = evaluate(m, inputs, truth)
             print(f"{task:28s} {m:16s} F1 {res[m][task]['f1']:.3f}", file=sys.stderr)
     rows = [
-        [m, t, *(f"{res[m][t][k]:.3f}" for k in ("precision", "recall", "f1", "f1_combined")),
+        [m, t, *(f"{res[m][t][k]:.3f}" for k in ("precision", "recall", "f1", "f1_combined", "f1_tolerant")),
          f"{res[m][t]['ms_per_frame']:.2f}"]
         for m in methods for t in tasks
     ]  # fmt: skip
-    print(table(rows, ["method", "task", "precision", "recall", "F1 (per arm)", "F1 (either arm)", "ms/frame"]))
+    header = ["method", "task", "precision", "recall", "F1 (per arm)", "F1 (either arm)", "F1 tolerant*", "ms/frame"]
+    print(table(rows, header))
+    print("* diagnostic: ground-truth gaps <= 2 frames closed, frames within 1 of a truth switch ignored")
     mean_f1 = {m: float(np.mean([res[m][t]["f1"] for t in tasks])) for m in methods}
     min_f1 = {m: float(np.min([res[m][t]["f1"] for t in tasks])) for m in methods}
     print("\nmean F1:", {m: round(v, 3) for m, v in mean_f1.items()})
@@ -136,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_write:
         pick = {k: {m: {t: round(res[m][t][k], 4) for t in tasks} for m in methods}
                 for k in ("f1", "precision", "recall", "f1_combined", "precision_combined", "recall_combined",
-                          "ms_per_frame")}  # fmt: skip
+                          "f1_tolerant", "ms_per_frame")}  # fmt: skip
         write_result(
             "contacts",
             {

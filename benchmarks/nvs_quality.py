@@ -40,6 +40,7 @@ VARIANTS = {
     "identity": ("identity", {}),
     "warp": ("warp", {}),
     "warp_forward": ("warp", {"method": "forward"}),
+    "warp_motion": ("warp", {"sim_scene_motion": True}),  # + the other arm's / grasped object's known motion
     "warp_mountmask": ("warp", {}),  # gripper mask from the fixed wrist mount (stable depth), as for real data
 }
 
@@ -206,10 +207,11 @@ def main() -> None:
                 rows.append(
                     [rng, v, r["psnr"][v], r["ssim"][v], r["psnr_changed"][v], r["psnr_scene"][v], r["ms_per_pair"][v]]
                 )
+        pairs = {k: r["pairs"] for k, r in res["by_range"].items()}
         print(
-            f"\n{t}: {res['episodes']} held-out episodes; pairs per range "
-            f"{ {k: r['pairs'] for k, r in res['by_range'].items()} }; ceiling (dataset frame vs clean render) "
-            f"{res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount mask IoU {res['mount_mask_iou_vs_segmentation']}"
+            f"\n{t}: {res['episodes']} held-out episodes; pairs per range {pairs}; ceiling (dataset frame vs "
+            f"clean render) {res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount gripper mask IoU "
+            f"{res['mount_mask_iou_vs_segmentation']}"
         )
         print(table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "ms/pair"]))
 

@@ -132,7 +132,12 @@ class SynthesisBatch:
     * ``depth[arm]`` (optional): ``float (B, H, W)`` metric z-depth in metres (LeRobot returns mm: divide);
     * ``gripper_masks[arm]`` (optional): ``bool (B, H, W)`` or ``(H, W)``, True on the arm's own gripper
       (and anything else rigidly attached to the camera), which stays fixed in the image (FACTS.md §7);
-    * ``sim`` (optional): the :class:`SimContext` for the ``oracle``.
+    * ``part_labels[arm]`` / ``part_motions[arm]`` (optional): ``int (B, H, W)`` rigid-part id of every
+      source pixel (0: static scene) and ``(B, L, 4, 4)`` each part's motion in the arm's SOURCE camera frame
+      (``X -> A_l X``, ``A_0 = I``): scene parts that move between source and target, such as the OTHER arm
+      (moved by its own perturbation) or a grasped object (moved with both grippers). Depth warping treats
+      unlabelled content as static;
+    * ``sim`` (optional): the :class:`SimContext` for the ``oracle`` (and simulator masks / motions).
     """
 
     images: dict[str, np.ndarray]
@@ -140,6 +145,8 @@ class SynthesisBatch:
     intrinsics: dict[str, Any]
     depth: dict[str, np.ndarray] | None = None
     gripper_masks: dict[str, np.ndarray] | None = None
+    part_labels: dict[str, np.ndarray] | None = None
+    part_motions: dict[str, np.ndarray] | None = None
     sim: SimContext | None = None
 
     @property
@@ -196,6 +203,20 @@ class SynthesisBatch:
                         f"gripper_masks[{arm!r}] must be (H, W) or (B, H, W) = {(b, h, w)}, got {m.shape}"
                     )
                 self.gripper_masks[arm] = m
+            if (self.part_labels is None) != (self.part_motions is None):
+                raise SynthesisInputError("part_labels and part_motions come together (or neither)")
+            if self.part_labels is not None:
+                lab = np.asarray(self.part_labels[arm])
+                mot = np.asarray(self.part_motions[arm], dtype=np.float64)  # type: ignore[index]
+                if lab.shape != (b, h, w) or not np.issubdtype(lab.dtype, np.integer):
+                    raise SynthesisInputError(
+                        f"part_labels[{arm!r}] must be int (B, H, W) = {(b, h, w)}, got {lab.shape}"
+                    )
+                if mot.ndim != 4 or mot.shape[0] != b or mot.shape[2:] != (4, 4) or lab.max() >= mot.shape[1]:
+                    raise SynthesisInputError(
+                        f"part_motions[{arm!r}] must be (B, L, 4, 4) with L > max label, got {mot.shape}"
+                    )
+                self.part_motions[arm] = mot  # type: ignore[index]
 
     def take(self, idx: Sequence[int] | np.ndarray) -> SynthesisBatch:
         """The samples ``idx`` of this batch (every per-sample array re-indexed together)."""
@@ -210,6 +231,8 @@ class SynthesisBatch:
             intrinsics=dict(self.intrinsics),
             depth=sub(self.depth),
             gripper_masks=sub(self.gripper_masks),
+            part_labels=sub(self.part_labels),
+            part_motions=sub(self.part_motions),
             sim=None if self.sim is None else self.sim.take(idx),
         )
 

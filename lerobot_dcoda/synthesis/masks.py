@@ -35,15 +35,10 @@ def camera_rigid_bodies(env: Any, arm: str) -> set[int]:
     return set(env._subtree_bodies(root)) | set(env._gripper_bodies[arm])
 
 
-def render_gripper_mask(env: Any, arm: str, camera: str | None = None, extra_bodies: Sequence[int] = ()) -> np.ndarray:
-    """``bool (H, W)``: pixels of ``arm``'s own gripper in its wrist view, at the env's current state.
-
-    ``extra_bodies``: further body ids that move with the camera (a jointly grasped object under a shared
-    contact-rich translation).
-    """
-    cam = camera or f"{arm}_wrist"
-    r = env._renderer(env._size(cam))
-    r.update_scene(env.data, camera=env.cam_id[cam])
+def render_segmentation(env: Any, camera: str) -> np.ndarray:
+    """``int (H, W)``: the MuJoCo body id seen at each pixel of ``camera`` (0, the world body, for none)."""
+    r = env._renderer(env._size(camera))
+    r.update_scene(env.data, camera=env.cam_id[camera])
     r.enable_segmentation_rendering()
     try:
         seg = r.render()
@@ -51,9 +46,18 @@ def render_gripper_mask(env: Any, arm: str, camera: str | None = None, extra_bod
         r.disable_segmentation_rendering()
     geom, kind = seg[..., 0], seg[..., 1]
     is_geom = (kind == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom >= 0)
+    return np.where(is_geom, env.model.geom_bodyid[np.clip(geom, 0, env.model.ngeom - 1)], 0).astype(np.int64)
+
+
+def render_gripper_mask(env: Any, arm: str, camera: str | None = None, extra_bodies: Sequence[int] = ()) -> np.ndarray:
+    """``bool (H, W)``: pixels of ``arm``'s own gripper in its wrist view, at the env's current state.
+
+    ``extra_bodies``: further body ids that move with the camera (a jointly grasped object under a shared
+    contact-rich translation).
+    """
+    body_of = render_segmentation(env, camera or f"{arm}_wrist")
     bodies = np.fromiter(camera_rigid_bodies(env, arm) | {int(b) for b in extra_bodies}, dtype=np.int64)
-    body_of = np.where(is_geom, env.model.geom_bodyid[np.clip(geom, 0, env.model.ngeom - 1)], -1)
-    return is_geom & np.isin(body_of, bodies)
+    return (body_of > 0) & np.isin(body_of, bodies)
 
 
 def object_bodies(env: Any, objects: Sequence[str] | None = None) -> list[int]:

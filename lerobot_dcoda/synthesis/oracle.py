@@ -52,6 +52,59 @@ def free_object_qpos(env: Any, objects: Sequence[str] | None = None) -> list[int
     return adr
 
 
+def set_perturbed_state(env: Any, ctx: SimContext, i: int, obj_adr: Sequence[int]) -> None:
+    """Put the env in sample ``i``'s perturbed scene: recorded state, relabelled arms, shifted objects."""
+    env.set_sim_state(ctx.sim_state[i])
+    if ctx.joints is not None:
+        for a, q in ctx.joints.items():
+            env.data.qpos[env.arm_qpos_adr[a]] = q[i]
+    if ctx.object_shift is not None and np.any(ctx.object_shift[i]):
+        for adr in obj_adr:
+            env.data.qpos[adr : adr + 3] += ctx.object_shift[i]
+    env.data.qvel[:] = 0.0
+    mujoco.mj_forward(env.model, env.data)
+
+
+def _body_poses(env: Any) -> np.ndarray:
+    out = np.tile(np.eye(4), (env.model.nbody, 1, 1))
+    out[:, :3, :3] = env.data.xmat.reshape(-1, 3, 3)
+    out[:, :3, 3] = env.data.xpos
+    return out
+
+
+def sim_part_motion(ctx: SimContext, arms: Sequence[str]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Exact kinematic scene motion of a simulator batch, for :func:`~.warp.warp_view`'s moving parts.
+
+    Labels are MuJoCo body ids from the segmentation of each source view (0, the world body, for the
+    static scene); each body's world motion ``M_b = X_b' X_b^-1`` compares the recorded state with the
+    perturbed one (relabelled joints of BOTH arms, shifted grasped objects): known to the augmentation
+    before any image is made, no target render involved. Returned in each arm's source camera frame,
+    ``A_b = C^-1 M_b C``.
+    """
+    from .masks import render_segmentation
+
+    env = ctx.env
+    obj_adr = free_object_qpos(env, ctx.objects)
+    saved = env.sim_state()
+    labels: dict[str, list[np.ndarray]] = {a: [] for a in arms}
+    motions: dict[str, list[np.ndarray]] = {a: [] for a in arms}
+    try:
+        for i in range(len(ctx.sim_state)):
+            env.set_sim_state(ctx.sim_state[i])
+            before = _body_poses(env)
+            cams = {a: env.camera_pose(ctx.camera(a)) for a in arms}
+            segs = {a: render_segmentation(env, ctx.camera(a)) for a in arms}
+            set_perturbed_state(env, ctx, i, obj_adr)
+            world = _body_poses(env) @ np.linalg.inv(before)
+            world[0] = np.eye(4)
+            for a in arms:
+                labels[a].append(segs[a])
+                motions[a].append(np.linalg.inv(cams[a])[None] @ world @ cams[a][None])
+    finally:
+        env.set_sim_state(saved)
+    return {a: np.stack(v) for a, v in labels.items()}, {a: np.stack(v) for a, v in motions.items()}
+
+
 @register_synthesizer("oracle", OracleConfig)
 class OracleSynthesizer(Synthesizer):
     """Re-renders both wrist views at the perturbed poses from the recorded simulator state."""
@@ -87,13 +140,7 @@ class OracleSynthesizer(Synthesizer):
                     else env.camera_pose(ctx.camera(a))
                     for a in arms
                 }
-                for a in arms if ctx.joints is not None else ():
-                    env.data.qpos[env.arm_qpos_adr[a]] = ctx.joints[a][i]
-                if ctx.object_shift is not None and np.any(ctx.object_shift[i]):
-                    for adr in obj_adr:
-                        env.data.qpos[adr : adr + 3] += ctx.object_shift[i]
-                env.data.qvel[:] = 0.0
-                mujoco.mj_forward(env.model, env.data)
+                set_perturbed_state(env, ctx, i, obj_adr)
                 for a in arms:
                     cam = ctx.camera(a)
                     want = src[a] @ batch.perturbations[a][i]

@@ -38,6 +38,7 @@ from .base import (
     register_synthesizer,
 )
 from .masks import segmentation_gripper_masks
+from .oracle import sim_part_motion
 
 WARP_METHODS = ("backward", "forward")
 INPAINT_METHODS = {"telea": cv2.INPAINT_TELEA, "ns": cv2.INPAINT_NS}
@@ -68,6 +69,11 @@ class WarpConfig(SynthesizerConfig):
     # Simulator masks: for a contact-rich frame (SimContext.object_shift != 0) the grasped object moves with
     # both cameras (one shared translation), so it is held fixed in the image too, like the gripper.
     fix_grasped_objects: bool = True
+    # Simulator batches: move the parts of the scene that the perturbation moves (the OTHER arm, by its own
+    # relabelled joints; grasped objects, by the shared translation) with their exact kinematic motion,
+    # from the source view's segmentation (oracle.sim_part_motion). Off: the scene is assumed static,
+    # which is all a real RGB-D dataset without part masks allows.
+    sim_scene_motion: bool = False
     # Depths at or below this (m) are treated as missing (sensor holes read as 0).
     min_depth: float = 1e-3
 
@@ -268,13 +274,26 @@ class WarpSynthesizer(Synthesizer):
         self.config.validate()
         assert batch.depth is not None  # checked by Synthesizer.check
         masks = self._gripper_masks(batch)
+        labels, motions = batch.part_labels, batch.part_motions
+        if labels is None and self.config.sim_scene_motion and batch.sim is not None:
+            labels, motions = sim_part_motion(batch.sim, batch.arms)
         images: dict[str, np.ndarray] = {}
         valid: dict[str, np.ndarray] = {}
         for arm in batch.arms:
             src, dep, tp, k = batch.images[arm], batch.depth[arm], batch.perturbations[arm], batch.intrinsics[arm]
             m = masks[arm]
             outs = [
-                warp_view(src[i], dep[i], tp[i], k, None if m is None else m[i], self.config) for i in range(len(src))
+                warp_view(
+                    src[i],
+                    dep[i],
+                    tp[i],
+                    k,
+                    None if m is None else m[i],
+                    self.config,
+                    None if labels is None else labels[arm][i],
+                    None if motions is None else motions[arm][i],
+                )
+                for i in range(len(src))
             ]
             images[arm] = np.stack([o[0] for o in outs])
             valid[arm] = np.stack([o[1] for o in outs])
