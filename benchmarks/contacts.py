@@ -174,6 +174,12 @@ def main(argv: list[str] | None = None) -> int:
                 "contact_fraction": contact_frac,
                 "proprio_measurements": proprio_meas,
                 "truth": "sim.contact per frame and arm (gripper-object contact in MuJoCo)",
+                "default_reason": (
+                    "highest minimum and mean per-arm F1 over the tasks: the proprioceptive gripper-holding cue is "
+                    "exact for grasps (tray, rope) and the depth-boundary test for open-fingered squeezes and side "
+                    "contacts (ball, drawer); no method sees contacts made by pushing with closed fingers (push box, "
+                    "push buttons, push block), whose contact also chatters frame to frame in the ground truth"
+                ),
             },
         )
     return 0

@@ -12,7 +12,14 @@ RGB, quantised depth: what augmentation really sees) and is compared with the ``
 
 medians over (frame, arm). ``ceiling`` scores the dataset frame against a clean re-render of the
 unperturbed frame (video compression bounds every method that starts from the dataset's pixels).
-Timing: wall milliseconds per augmented pair (both arms), synthesizing the whole batch at once.
+Timing: wall milliseconds per augmented pair (both arms), synthesizing the whole batch at once, with the
+gripper masks given (``sim_masks``: rendering them from the simulator's segmentation, timed apart;
+``warp_motion`` includes its segmentation and kinematics).
+
+Variants: ``warp`` (static scene, the arm's gripper and, for contact-rich rows, the grasped object held
+fixed, simulator masks), ``warp_forward`` (same, colour splatting instead of backward sampling),
+``warp_motion`` (also moves the other arm and the grasped object by their known kinematic motion),
+``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset).
 
     .venv/bin/python benchmarks/nvs_quality.py                  # ~2-3 min on 2 CPU cores
     .venv/bin/python benchmarks/nvs_quality.py --episodes 5 --tasks coordinated_lift_ball coordinated_push_box
@@ -84,7 +91,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     for rname in ranges:
         cfg = PerturbConfig(rotation_bound=RANGES[rname])
         scores: dict[str, list[tuple[float, float, float, float]]] = {v: [] for v in VARIANTS}
-        secs: dict[str, list[float]] = {v: [] for v in [*VARIANTS, "oracle"]}
+        secs: dict[str, list[float]] = {v: [] for v in [*VARIANTS, "oracle", "sim_masks"]}
         n_pairs = n_contact = n_dropped = 0
         for ep in eps:
             fr = ep.frames
@@ -109,6 +116,9 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
             truth = oracle(SynthesisBatch(images, pert, dict(intr), depth=dict(depth), sim=ctx))
             secs["oracle"].append(truth.info["sec_per_pair"])
             grip = segmentation_gripper_masks(env, sim_state[rows], arms)  # metric mask: the gripper only
+            t0 = time.perf_counter()  # warp's own mask: gripper + objects moving with it (contact-rich rows)
+            fixed = segmentation_gripper_masks(env, sim_state[rows], arms, with_objects=ctx.object_shift.any(axis=1))
+            secs["sim_masks"].append((time.perf_counter() - t0) / len(rows))
             opening = {a: state[:, prof.arm(a).gripper_state_index] for a in arms}
             mount = episode_gripper_masks(depth_all, opening)
             mount_rows = {a: mount[a][rows] for a in arms}
@@ -132,7 +142,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
                     dict(pert),
                     dict(intr),
                     depth=dict(depth),
-                    gripper_masks=dict(mount_rows) if name == "warp_mountmask" else None,
+                    gripper_masks=dict(mount_rows) if name == "warp_mountmask" else dict(fixed),
                     sim=ctx if name != "warp_mountmask" else None,
                 )
                 t0 = time.perf_counter()

@@ -33,15 +33,31 @@ def _fill_nonfinite(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
 
 
 class DCodaTransform:
-    """``DCodaTransform(cfg).run()`` writes the augmented dataset and returns the writer's result."""
+    """The D-CODA transform for users' own training scripts.
+
+    >>> from lerobot_dcoda.configs import AugmentConfig
+    >>> from lerobot_dcoda.transform import DCodaTransform
+    >>> augmented = DCodaTransform(AugmentConfig(output_root="outputs/aug"))(source_dataset)  # -> LeRobotDataset
+
+    ``run()`` does the same from ``cfg.repo_id`` / ``cfg.root`` and returns the writer's result and counts.
+    """
 
     def __init__(self, cfg: AugmentConfig) -> None:
-        if not cfg.repo_id:
-            raise ValueError("--repo-id is required (the source LeRobot dataset)")
         if cfg.k < 1:
             raise ValueError(f"--k must be >= 1 (replace every k-th state), got {cfg.k}")
         self.cfg = cfg
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+    def __call__(self, dataset=None):
+        """Augment a local ``LeRobotDataset`` (or ``cfg.repo_id``) and return the augmented ``LeRobotDataset``."""
+        from dataclasses import replace
+
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        if dataset is not None:
+            self.cfg = replace(self.cfg, repo_id=dataset.repo_id, root=str(dataset.root))
+        result, _ = self.run()
+        return LeRobotDataset(result.repo_id, root=result.root)
 
     # ------------------------------------------------------------------ set-up
     def _open(self):
@@ -77,6 +93,8 @@ class DCodaTransform:
         from .synthesis import make_synthesizer
 
         c = self.cfg
+        if not c.repo_id:
+            raise ValueError("--repo-id is required (the source LeRobot dataset)")
         source = self._open()
         profile = profile_for_robot_type(source.robot_type, override=c.robot_profile)
         kin = BimanualKinematics(profile)

@@ -124,3 +124,11 @@ def test_warp_needs_depth(tmp_path, capsys):
     rc = main(["augment", "--repo-id", "local/rgb", "--root", str(root), "--output-root", str(tmp_path / "o")])
     assert rc == 1
     assert "needs wrist depth" in capsys.readouterr().err
+
+
+def test_python_api_takes_and_returns_lerobot_datasets(lift_ball_dataset, tmp_path):
+    src = LeRobotDataset(lift_ball_dataset.repo_id, root=lift_ball_dataset.root, video_backend="pyav")
+    cfg = AugmentConfig(output_root=str(tmp_path / "api"), synthesizer="identity", episodes=[1], augmented_only=True)
+    out = DCodaTransform(cfg)(src)
+    assert isinstance(out, LeRobotDataset)
+    assert out.meta.total_episodes == 1 and out.num_frames == src.meta.episodes[1]["length"]

@@ -179,9 +179,11 @@ def lift_ball_source(lift_ball_dataset):
 
 def test_default_method_agrees_with_simulator_ground_truth(lift_ball_source):
     results = detect_dataset_contacts(lift_ball_source)
-    rows = lift_ball_source._lerobot().hf_dataset.with_format(None)
-    ep_index = np.asarray(rows["episode_index"])
-    contact = np.asarray(rows["sim.contact"]) > 0.5
+    import pandas as pd
+
+    rows = pd.concat(pd.read_parquet(f) for f in sorted((lift_ball_source.root / "data").rglob("*.parquet")))
+    ep_index = rows["episode_index"].to_numpy()
+    contact = np.stack(rows["sim.contact"].to_numpy()) > 0.5
     pred, truth = [], []
     for idx, res in results.items():
         gt = contact[ep_index == idx]

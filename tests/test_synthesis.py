@@ -157,6 +157,41 @@ def test_batch_permutation_permutes_the_outputs(name: str) -> None:
         np.testing.assert_array_equal(single.images[a][0], full.images[a][1])
 
 
+def test_warp_moves_a_labelled_part_by_its_own_motion() -> None:
+    """A patch (part 1, 0.3 m away) moves 3 cm along +x while the camera stays: it slides 10 px right."""
+    b = plane_batch(1, np.eye(4), depth=1.0)
+    b.depth = {a: b.depth[a].copy() for a in ARMS}
+    labels = np.zeros((1, 128, 128), np.int64)
+    labels[0, 20:50, 20:50] = 1
+    for a in ARMS:
+        b.depth[a][0][labels[0] == 1] = 0.3
+    motions = np.stack([np.eye(4), make_pose(None, [0.03, 0.0, 0.0])])[None]
+    b.part_labels = {a: labels for a in ARMS}
+    b.part_motions = {a: motions for a in ARMS}
+    out = make_synthesizer("warp")(b)
+    for a in ARMS:
+        src, dst = b.images[a][0], out.images[a][0]
+        np.testing.assert_array_equal(dst[21:49, 31:59], src[21:49, 21:49])
+        assert out.valid[a][0][21:49, 31:59].all()
+        assert not out.valid[a][0][25:45, 21:29].any()  # uncovered background behind the patch: a hole
+        np.testing.assert_array_equal(dst[70:90, 70:120], src[70:90, 70:120])  # the static plane stays
+
+
+def test_episode_gripper_masks_find_the_static_region() -> None:
+    from lerobot_dcoda.synthesis.masks import episode_gripper_masks, mask_iou
+
+    rng = np.random.default_rng(1)
+    depth = {a: rng.uniform(0.3, 1.5, (24, 64, 64)).astype(np.float32) for a in ARMS}
+    grip = np.zeros((64, 64), bool)
+    grip[48:, 16:48] = True
+    for a in ARMS:
+        depth[a][:, grip] = 0.1
+    masks = episode_gripper_masks(depth, {a: np.zeros(24) for a in ARMS})
+    for a in ARMS:
+        assert masks[a].shape == (24, 64, 64)
+        assert mask_iou(masks[a][0], grip) > 0.95
+
+
 def test_warp_view_is_deterministic() -> None:
     b = plane_batch(1, make_pose(None, [0.01, 0.004, 0.002]))
     one = warp_view(b.images["left"][0], b.depth["left"][0], b.perturbations["left"][0], K, gripper_block())
@@ -246,6 +281,15 @@ def test_oracle_camera_lands_on_c_t_and_wrong_joints_are_refused(live_episode) -
     again = make_synthesizer("oracle")(batch.take(perm))
     for a in ARMS:
         np.testing.assert_array_equal(again.images[a], out.images[a][perm])
+    # warp from the simulator's masks (and, optionally, its kinematic scene motion) beats copying the source
+    batch.depth = {a: np.stack([frames[i][2]["depth"][f"{a}_wrist"][..., 0] for i in rows]) for a in ARMS}
+
+    def score(name: str, **kw) -> float:
+        res = make_synthesizer(name, **kw)(batch)
+        return float(np.median([psnr(res.images[a][i], out.images[a][i]) for a in ARMS for i in range(len(rows))]))
+
+    ident, plain, moving = score("identity"), score("warp"), score("warp", sim_scene_motion=True)
+    assert plain > ident + 1.0 and moving > plain - 0.5
     # joints that do not realise T are refused
     bad = _oracle_batch(env, [frames[i] for i in rows], perts)
     with pytest.raises(OracleError, match="C T"):

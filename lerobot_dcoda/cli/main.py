@@ -10,6 +10,7 @@ VERBS = {
     "record": ("lerobot_dcoda.cli.record", "record scripted-expert demos from the simulator as a LeRobotDataset"),
     "info": ("lerobot_dcoda.cli.info", "describe a dataset, or list the simulator's tasks"),
     "augment": ("lerobot_dcoda.cli.augment", "the D-CODA transform: augmented LeRobotDataset from a bimanual one"),
+    "train": ("lerobot_dcoda.cli.train", "augment (cached) then lerobot-train; takes every lerobot-train option"),
     "eval": ("lerobot_dcoda.cli.eval", "evaluate a trained LeRobot policy in the simulator (lerobot-eval)"),
 }
 

@@ -140,18 +140,21 @@ class DepthBoundaryContacts(ContactMethod):
             self.masks = estimate_masks(episodes, source="depth", **self.mask_params)
         return self
 
-    def boundary_score(self, depth: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Fraction of the image in the ring around ``mask`` continuing the gripper's depth, per frame."""
+    def boundary_pixels(self, depth: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """``bool (T, H, W)``: ring pixels around ``mask`` continuing the gripper's depth."""
         k = np.ones((2 * self.ring_px + 1,) * 2, np.uint8)
         ring = cv2.dilate(mask.astype(np.uint8), k).astype(bool) & ~mask
-        out = np.zeros(len(depth))
+        out = np.zeros(depth.shape, bool)
         for t, d in enumerate(depth):
             d = d.astype(np.float32)
             gmax = cv2.dilate(np.where(mask, d, 0).astype(np.float32), k)
             gmin = -cv2.dilate(np.where(mask, -d, -1e3).astype(np.float32), k)
-            near = ring & (d > 0) & (d > gmin - self.tol_m) & (d < gmax + self.tol_m)
-            out[t] = np.count_nonzero(near) / d.size
+            out[t] = ring & (d > 0) & (d > gmin - self.tol_m) & (d < gmax + self.tol_m)
         return out
+
+    def boundary_score(self, depth: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Fraction of the image in the ring around ``mask`` continuing the gripper's depth, per frame."""
+        return self.boundary_pixels(depth, mask).reshape(len(depth), -1).mean(axis=1)
 
     def detect(self, episode: ContactInputs) -> ContactResult:
         self.check(episode)

@@ -21,7 +21,8 @@ from .base import (
     register_synthesizer,
 )
 from .identity import IdentityConfig, IdentitySynthesizer
-from .oracle import OracleConfig, OracleError, OracleSynthesizer, sim_context_from_relabel
+from .masks import episode_gripper_masks, segmentation_gripper_masks
+from .oracle import OracleConfig, OracleError, OracleSynthesizer, sim_context_from_relabel, sim_part_motion
 from .warp import WarpConfig, WarpSynthesizer, warp_view
 
 __all__ = [
@@ -42,8 +43,11 @@ __all__ = [
     "WarpConfig",
     "WarpSynthesizer",
     "available_synthesizers",
+    "episode_gripper_masks",
     "make_synthesizer",
     "register_synthesizer",
+    "segmentation_gripper_masks",
     "sim_context_from_relabel",
+    "sim_part_motion",
     "warp_view",
 ]

@@ -106,7 +106,12 @@ def episode_gripper_masks(
     ``depth[arm]``: ``(T, H, W)`` metres; ``opening[arm]``: ``(T,)`` gripper value (0 open, 1 closed), so
     that frames are grouped by how far the fingers are open. ``kwargs`` go to ``estimate_masks``
     (tolerance, bins...). Needs enough frames per opening bin to tell the static gripper from the scene.
+
+    Defaults here (``tol_m=0.006``, ``min_stable=0.7``, looser than ``estimate_masks``' own) were measured
+    on recorded, video-coded lift-ball episodes against the simulator's segmentation: median IoU 0.995
+    versus 0.76 with 3 mm / 90 % (the coded depth jitters by a few mm on the fingers).
     """
+    kwargs = {"tol_m": 0.006, "min_stable": 0.7, **kwargs}
     from ..contacts.base import ContactInputs
     from ..contacts.masks import estimate_masks
 

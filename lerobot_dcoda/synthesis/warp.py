@@ -17,6 +17,14 @@ worse than doing nothing, because the gripper moves WITH the camera. So:
    inpainted with OpenCV with the gripper itself in the inpainting mask, so that only background colours
    flow into them.
 
+Two things in a bimanual scene are not static, and the warp can be told about them: under a shared
+contact-rich translation the grasped object moves WITH both cameras (so simulator masks hold it fixed like
+the gripper, ``fix_grasped_objects``), and the OTHER arm, seen in this arm's view, moves by its own
+perturbation. ``part_labels`` / ``part_motions`` move such parts rigidly; for simulator batches
+``sim_scene_motion=True`` derives them from the segmentation and the relabelled joints (on held-out
+lift-ball episodes the other arm caused ~2/3 of the static warp's squared error, and moving it gains
+~3 dB; see ``benchmarks/results/nvs_quality.json``).
+
 RGB-only datasets cannot be warped: :class:`~.base.MissingDepthError` says so and points to ``dcoda``.
 """
 
