@@ -190,7 +190,9 @@ def _save_grid(path: Path, images: dict, results: dict, truth: dict, contact: np
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tasks", nargs="+", default=["coordinated_lift_ball"])
+    ap.add_argument(
+        "--tasks", nargs="+", default=["coordinated_lift_ball", "coordinated_lift_tray", "coordinated_push_box"]
+    )
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--seed", type=int, default=10000, help="first recording seed (disjoint from training's 0..)")
     ap.add_argument("--data-dir", default="/tmp/nvs_eval")

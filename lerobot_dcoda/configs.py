@@ -99,3 +99,13 @@ class AugmentConfig:
     right_wrist_key: str | None = None
     left_state_indices: list[int] | None = None
     right_state_indices: list[int] | None = None
+
+
+@dataclass
+class VisualizeConfig:
+    """``lerobot-dcoda visualize``: PNG sheets of original vs augmented wrist pairs and the state-coverage plot."""
+
+    repo_id: str | None = None
+    root: str | None = None
+    output_dir: str = "outputs/visualize"
+    max_episodes: int = 3

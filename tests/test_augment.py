@@ -132,3 +132,16 @@ def test_python_api_takes_and_returns_lerobot_datasets(lift_ball_dataset, tmp_pa
     out = DCodaTransform(cfg)(src)
     assert isinstance(out, LeRobotDataset)
     assert out.meta.total_episodes == 1 and out.num_frames == src.meta.episodes[1]["length"]
+
+
+def test_visualize_writes_pair_sheets_and_coverage(augmented, tmp_path):
+    import cv2
+
+    from lerobot_dcoda.visualize import visualize
+
+    _, result, stats = augmented
+    paths = visualize(result.repo_id, str(result.root), str(tmp_path / "vis"))
+    names = sorted(p.name for p in paths)
+    assert names == ["pairs_episode_0000.png", "pairs_episode_0001.png", "state_coverage.png"]
+    sheet = cv2.imread(str(tmp_path / "vis" / "pairs_episode_0000.png"))
+    assert sheet.shape[1] == 4 * 128 and sheet.shape[0] == 8 * 128  # 4 views per row, up to 8 replaced frames

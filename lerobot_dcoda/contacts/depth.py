@@ -38,6 +38,18 @@ def fill_mask(mask: np.ndarray) -> np.ndarray:
     return out.astype(bool)
 
 
+def gripper_moving(opening: np.ndarray | None, n: int, tol: float) -> np.ndarray:
+    """Frames whose fingers move (opening changes by more than ``tol`` to a neighbouring frame).
+
+    The masks are estimated per opening bin from frames where the fingers stand still; while they
+    close or open, their pixels are in neither bin's mask, so the image tests have no valid mask.
+    """
+    if opening is None or n < 2:
+        return np.zeros(n, bool)
+    g = np.asarray(opening, float)
+    return (np.abs(np.diff(g, prepend=g[0])) > tol) | (np.abs(np.diff(g, append=g[-1])) > tol)
+
+
 def zscore_keep(values: np.ndarray, z_max: float) -> np.ndarray:
     """Boolean keep-mask of ``values`` within ``z_max`` standard deviations of their mean."""
     if values.size < 2:
@@ -59,6 +71,7 @@ class DepthContacts(ContactMethod):
     min_pixels: float = 0.01  # fraction of the image (the reference: 1000 px)
     exclude_px: int = 2  # pixels around the gripper mask not counted (edge noise)
     min_run: int = 1  # debounce: drop contact / gap runs shorter than this many frames
+    moving_tol: float = 0.02  # gripper-opening change per frame above which a frame's mask is unknown
     masks: GripperMasks | None = None
     mask_params: dict = field(default_factory=dict)
 
@@ -103,6 +116,8 @@ class DepthContacts(ContactMethod):
                 region = fill_mask(mask) & ~cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
                 sel = np.flatnonzero(bins == b)
                 score[sel, a] = self.region_score(depth[sel], mask, region)
+        for a, arm in enumerate(ARMS):
+            score[gripper_moving(episode.gripper(arm), n, self.moving_tol), a] = 0.0
         flags = score > self.min_pixels
         flags = np.stack([debounce(flags[:, a], self.min_run) for a in range(2)], axis=1)
         return ContactResult(flags, self.name, score)
@@ -121,13 +136,16 @@ class DepthBoundaryContacts(ContactMethod):
     centimetres farther; an object pressed against a finger continues its depth across the
     silhouette. Same masks, same z-score-free inputs; ``min_pixels`` is a fraction of the image.
     Defaults measured in ``benchmarks/contacts.py`` (4 mm matches the depth quantisation of ~1 mm
-    at 6 cm plus the finger pads' thickness).
+    at 6 cm plus the finger pads' thickness). Frames whose fingers are moving get no image evidence
+    (:func:`gripper_moving`): no mask fits them, and scoring them anyway gave false contacts on every
+    closing gripper (measured: dual_push_buttons precision 0.37 -> 0.56).
     """
 
     tol_m: float = 0.004
     ring_px: int = 3
     min_pixels: float = 0.005
     min_run: int = 1
+    moving_tol: float = 0.02  # gripper-opening change per frame above which a frame's mask is unknown
     masks: GripperMasks | None = None
     mask_params: dict = field(default_factory=lambda: {"min_stable": 0.7})
 
@@ -168,6 +186,8 @@ class DepthBoundaryContacts(ContactMethod):
             for b in np.unique(bins):
                 sel = np.flatnonzero(bins == b)
                 score[sel, a] = self.boundary_score(episode.depth[arm][sel], self.masks.masks[arm][b])
+        for a, arm in enumerate(ARMS):
+            score[gripper_moving(episode.gripper(arm), n, self.moving_tol), a] = 0.0
         flags = score > self.min_pixels
         flags = np.stack([debounce(flags[:, a], self.min_run) for a in range(2)], axis=1)
         return ContactResult(flags, self.name, score)

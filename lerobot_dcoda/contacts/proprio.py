@@ -9,7 +9,9 @@ works for datasets without wrist images of the gripper. Two cues per arm, OR-ed:
   the fingers are blocked by an object. Measured on the simulator's Robotiq 2F-85: a free full
   closure settles at 0.976-0.978 and passes 0.6 / 0.85 / 0.95 while closing (changes > 0.02 per
   frame at 10 Hz); holding the tray handle stalls at 0.82-0.966 and the rope at ~0.70. Hence
-  ``hold_below = 0.97`` and ``stall_tol = 0.02``.
+  ``hold_below = 0.97`` and ``stall_tol = 0.02``. The closing frame just before a hold also counts
+  (``hold_lead = 1``): the fingers meet the object before the opening stops changing (measured:
+  lift-tray per-arm F1 0.966 -> 0.981 with it, rope 1.0 -> 0.99 in the hybrid).
 * **Arm blocked.** An arm pushing against an object cannot reach its commanded joint target. The
   tracking error ``action - state`` also grows with speed (servo lag) and with gravity, so
   :meth:`fit` regresses each joint's error on its velocity and gravity-like terms (robust least
@@ -37,9 +39,19 @@ from .temporal import debounce, hysteresis
 
 
 def gripper_holding(
-    opening: np.ndarray, command: np.ndarray, *, closed_command: float, hold_below: float, stall_tol: float
+    opening: np.ndarray,
+    command: np.ndarray,
+    *,
+    closed_command: float,
+    hold_below: float,
+    stall_tol: float,
+    lead: int = 0,
 ) -> np.ndarray:
-    """Frames where the gripper is commanded closed but has stalled short of full closure."""
+    """Frames where the gripper is commanded closed but has stalled short of full closure.
+
+    ``lead`` also marks up to that many closing frames right before each hold: the fingers meet the
+    object during the last part of their travel, before the opening stops changing.
+    """
     g = np.asarray(opening, float)
     if g.size == 0:
         return np.zeros(0, bool)
@@ -47,7 +59,15 @@ def gripper_holding(
     step_next = np.abs(np.diff(g, append=g[-1]))
     stalled = (step_prev < stall_tol) | (step_next < stall_tol)
     moved = g > 0.1  # the fingers did close some way (excludes "commanded but not started yet")
-    return (np.asarray(command) > closed_command) & stalled & moved & (g < hold_below)
+    closing = np.asarray(command) > closed_command
+    hold = closing & stalled & moved & (g < hold_below)
+    if lead > 0:
+        for start in np.flatnonzero(hold & ~np.r_[False, hold[:-1]]):
+            for t in range(start - 1, max(start - lead, 0) - 1, -1):
+                if not (closing[t] and moved[t]):
+                    break
+                hold[t] = True
+    return hold
 
 
 def _features(q: np.ndarray, j: int) -> np.ndarray:
@@ -82,6 +102,7 @@ class ProprioContacts(ContactMethod):
     closed_command: float = 0.5
     hold_below: float = 0.97
     stall_tol: float = 0.02
+    hold_lead: int = 1
     track_on: float = 0.05
     track_off: float = 0.03
     min_run: int = 2
@@ -126,7 +147,12 @@ class ProprioContacts(ContactMethod):
             g, cmd = episode.gripper(arm, "state"), episode.gripper(arm, "action")
             if g is not None and cmd is not None:
                 holding[:, a] = gripper_holding(
-                    g, cmd, closed_command=self.closed_command, hold_below=self.hold_below, stall_tol=self.stall_tol
+                    g,
+                    cmd,
+                    closed_command=self.closed_command,
+                    hold_below=self.hold_below,
+                    stall_tol=self.stall_tol,
+                    lead=self.hold_lead,
                 )
             blocked = np.zeros(n, bool)
             if self.use_tracking and n > 2:
