@@ -1,7 +1,7 @@
 """Benchmark of the contact decomposition (issue 3 item 4): precision / recall / F1 of every method
 against the simulator's ground truth (``sim.contact``: a gripper touches a task object) on every task.
 
-    python benchmarks/contacts.py [--episodes 5] [--tasks a,b] [--data /tmp/dcoda_contacts/data]
+    python benchmarks/contacts.py [--episodes 5] [--seed 0] [--tasks a,b] [--data /tmp/dcoda_contacts/data]
 
 Episodes are recorded with ``lerobot-dcoda record`` into ``--data`` (reused when already there) and
 decoded once into a cache next to them. Scores are frame-level and pooled over episodes; ``f1`` is
@@ -32,20 +32,23 @@ from lerobot_dcoda.contacts import (  # noqa: E402
 )
 from lerobot_dcoda.contacts.temporal import runs  # noqa: E402
 
-METHODS = ("proprio", "depth", "depth_boundary", "ssim", "hybrid")
+METHODS = ("proprio", "depth", "depth_boundary", "comotion", "ssim", "hybrid")
 DATA = Path("/tmp/dcoda_contacts/data")
 
 
-def dataset(task: str, n: int, data: Path) -> tuple[list[ContactInputs], list[np.ndarray]]:
-    """Record (or reuse) ``n`` episodes of ``task``; returns contact inputs and per-arm ground truth."""
+def dataset(task: str, n: int, data: Path, seed: int = 0) -> tuple[list[ContactInputs], list[np.ndarray]]:
+    """Record (or reuse) ``n`` episodes of ``task`` from ``seed``; returns contact inputs and per-arm truth."""
     from lerobot_dcoda.configs import RecordConfig
     from lerobot_dcoda.dataset.reader import open_source
     from lerobot_dcoda.dataset.record import record
 
-    root = data / f"{task}_n{n}"
-    cache = data / f"{task}_n{n}.decoded.pkl"
+    name = f"{task}_n{n}" + (f"_s{seed}" if seed else "")
+    root = data / name
+    cache = data / f"{name}.decoded.pkl"
     if not (root / "meta" / "info.json").is_file():
-        cfg = RecordConfig(task=task, num_episodes=n, repo_id=f"local/contacts_{task}", root=str(root), overwrite=True)
+        cfg = RecordConfig(
+            task=task, num_episodes=n, seed=seed, repo_id=f"local/contacts_{task}", root=str(root), overwrite=True
+        )
         record(cfg)
         cache.unlink(missing_ok=True)
     if not cache.is_file():  # plain arrays, so the cache survives changes to the contacts package
@@ -126,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--tasks", default=",".join(gym_dcoda.TASKS))
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--seed", type=int, default=0, help="first recording seed (another seed = held-out episodes)")
+    ap.add_argument("--heldout-seed", type=int, default=1000, help="also score the default on these episodes")
+    ap.add_argument("--heldout-episodes", type=int, default=3, help="0 skips the held-out check")
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
@@ -134,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     res: dict[str, dict[str, dict]] = {m: {} for m in methods}
     frames, contact_frac, proprio_meas = {}, {}, {}
     for task in tasks:
-        inputs, truth = dataset(task, args.episodes, args.data)
+        inputs, truth = dataset(task, args.episodes, args.data, args.seed)
         gt = np.concatenate(truth)
         frames[task], contact_frac[task] = int(len(gt)), float(gt.mean())
         proprio_meas[task] = proprio_measurements(inputs, truth)
@@ -153,6 +159,14 @@ def main(argv: list[str] | None = None) -> int:
     min_f1 = {m: float(np.min([res[m][t]["f1"] for t in tasks])) for m in methods}
     print("\nmean F1:", {m: round(v, 3) for m, v in mean_f1.items()})
     print("min F1: ", {m: round(v, 3) for m, v in min_f1.items()})
+    heldout: dict[str, dict] = {}
+    if args.heldout_episodes > 0:
+        for task in tasks:
+            inputs, truth = dataset(task, args.heldout_episodes, args.data, args.heldout_seed)
+            heldout[task] = evaluate(DEFAULT_METHOD, inputs, truth)
+        rows = [[t, *(f"{heldout[t][k]:.3f}" for k in ("precision", "recall", "f1", "f1_combined"))] for t in tasks]
+        print(f"\nheld-out episodes (seed {args.heldout_seed}+, {args.heldout_episodes} per task), {DEFAULT_METHOD}:")
+        print(table(rows, ["task", "precision", "recall", "F1 (per arm)", "F1 (either arm)"]))
     failing = [t for t in tasks if DEFAULT_METHOD in res and res[DEFAULT_METHOD][t]["f1"] < 0.95]
     print(f"default method {DEFAULT_METHOD!r}: F1 >= 0.95 on {len(tasks) - len(failing)}/{len(tasks)} tasks"
           + (f" (below: {', '.join(failing)})" if failing else ""))  # fmt: skip
@@ -170,15 +184,24 @@ def main(argv: list[str] | None = None) -> int:
                 "mean_f1": mean_f1,
                 "min_f1": min_f1,
                 "episodes_per_task": args.episodes,
+                "seed": args.seed,
+                "heldout": {
+                    "method": DEFAULT_METHOD,
+                    "seed": args.heldout_seed,
+                    "episodes_per_task": args.heldout_episodes,
+                    "f1": {t: round(v["f1"], 4) for t, v in heldout.items()},
+                    "f1_combined": {t: round(v["f1_combined"], 4) for t, v in heldout.items()},
+                },
                 "frames": frames,
                 "contact_fraction": contact_frac,
                 "proprio_measurements": proprio_meas,
                 "truth": "sim.contact per frame and arm (gripper-object contact in MuJoCo)",
                 "default_reason": (
-                    "highest minimum and mean per-arm F1 over the tasks: the proprioceptive gripper-holding cue is "
-                    "exact for grasps (tray, rope) and the depth-boundary test for open-fingered squeezes and side "
-                    "contacts (ball, drawer); no method sees contacts made by pushing with closed fingers (push box, "
-                    "push buttons, push block), whose contact also chatters frame to frame in the ground truth"
+                    "highest minimum and mean per-arm F1 over the tasks, on these episodes and on held-out ones: "
+                    "the proprioceptive gripper-holding cue is exact for grasps (tray, rope), the depth-boundary "
+                    "test sees open-fingered squeezes, side contacts and fingertip presses (ball, drawer, buttons), "
+                    "co-motion sees pushes with closed fingers (push box, push block), whose contact is hidden "
+                    "behind the gripper and chatters frame to frame in the ground truth (see f1_tolerant)"
                 ),
             },
         )

@@ -9,6 +9,7 @@ RGB, quantised depth: what augmentation really sees) and is compared with the ``
 * PSNR / SSIM on the whole image;
 * PSNR on the pixels that change between source and true target (FACTS.md §8: ~72 % do not);
 * PSNR with the arm's own gripper masked out (the scene only);
+* the target depth's median absolute error on the scene (mm; ``identity`` keeps the source depth);
 
 medians over (frame, arm). ``ceiling`` scores the dataset frame against a clean re-render of the
 unperturbed frame (video compression bounds every method that starts from the dataset's pixels).
@@ -21,7 +22,7 @@ fixed, simulator masks), ``warp_forward`` (same, colour splatting instead of bac
 ``warp_motion`` (also moves the other arm and the grasped object by their known kinematic motion),
 ``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset).
 
-    .venv/bin/python benchmarks/nvs_quality.py                  # ~2-3 min on 2 CPU cores
+    .venv/bin/python benchmarks/nvs_quality.py     # 3 tasks x 3 episodes: ~4 min on 2 CPU cores, recording included
     .venv/bin/python benchmarks/nvs_quality.py --episodes 5 --tasks coordinated_lift_ball coordinated_push_box
 """
 
@@ -90,7 +91,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     ceiling: list[float] = []
     for rname in ranges:
         cfg = PerturbConfig(rotation_bound=RANGES[rname])
-        scores: dict[str, list[tuple[float, float, float, float]]] = {v: [] for v in VARIANTS}
+        scores: dict[str, list[tuple[float, ...]]] = {v: [] for v in VARIANTS}
         secs: dict[str, list[float]] = {v: [] for v in [*VARIANTS, "oracle", "sim_masks"]}
         n_pairs = n_contact = n_dropped = 0
         for ep in eps:
@@ -152,12 +153,18 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
                 for a in arms:
                     for i in range(len(rows)):
                         o, g, s = res.images[a][i], truth.images[a][i], images[a][i]
+                        scene = ~grip[a][i]
+                        d_err = (
+                            float(np.median(np.abs(res.depth[a][i] - truth.depth[a][i])[scene]) * 1000)
+                            if res.depth is not None
+                            else float(np.median(np.abs(depth[a][i] - truth.depth[a][i])[scene]) * 1000)
+                        )
                         scores[name].append(
-                            (psnr(o, g), ssim(o, g), psnr(o, g, changed_pixels(s, g)), psnr(o, g, ~grip[a][i]))
+                            (psnr(o, g), ssim(o, g), psnr(o, g, changed_pixels(s, g)), psnr(o, g, scene), d_err)
                         )
             if grid is not None and rname == ranges[0] and ep is eps[0]:
                 _save_grid(grid, images, results, truth.images, rel.contact[rows], arms)
-        med = {v: np.nanmedian(np.array(s), axis=0) if s else np.full(4, np.nan) for v, s in scores.items()}
+        med = {v: np.nanmedian(np.array(s), axis=0) if s else np.full(5, np.nan) for v, s in scores.items()}
         out["by_range"][rname] = {
             "rotation_bound": RANGES[rname],
             "pairs": n_pairs,
@@ -167,6 +174,8 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
             "ssim": {v: round(float(m[1]), 4) for v, m in med.items()},
             "psnr_changed": {v: round(float(m[2]), 3) for v, m in med.items()},
             "psnr_scene": {v: round(float(m[3]), 3) for v, m in med.items()},
+            # median |target depth - true depth| on the scene (mm); identity: the unchanged source depth
+            "depth_err_mm": {v: round(float(m[4]), 2) for v, m in med.items()},
             "ms_per_pair": {v: round(1000 * float(np.median(s)), 2) for v, s in secs.items() if s},
         }
     out["ceiling_psnr_dataset_vs_clean_render"] = round(float(np.median(ceiling)), 3) if ceiling else None
@@ -217,7 +226,16 @@ def main() -> None:
         for rng, r in res["by_range"].items():
             for v in variants:
                 rows.append(
-                    [rng, v, r["psnr"][v], r["ssim"][v], r["psnr_changed"][v], r["psnr_scene"][v], r["ms_per_pair"][v]]
+                    [
+                        rng,
+                        v,
+                        r["psnr"][v],
+                        r["ssim"][v],
+                        r["psnr_changed"][v],
+                        r["psnr_scene"][v],
+                        r["depth_err_mm"][v],
+                        r["ms_per_pair"][v],
+                    ]
                 )
         pairs = {k: r["pairs"] for k, r in res["by_range"].items()}
         print(
@@ -225,13 +243,16 @@ def main() -> None:
             f"clean render) {res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount gripper mask IoU "
             f"{res['mount_mask_iou_vs_segmentation']}"
         )
-        print(table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "ms/pair"]))
+        print(
+            table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "depth err mm", "ms/pair"])
+        )
 
     sec = {
         v: float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][v] for t in per_task])) / 1000
         for v in variants
     }
-    sec["oracle"] = float(np.median([per_task[t]["by_range"][first]["ms_per_pair"]["oracle"] for t in per_task])) / 1000
+    for extra in ("oracle", "sim_masks"):
+        sec[extra] = float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][extra] for t in per_task])) / 1000
     write_result(
         "nvs_quality",
         {
@@ -241,7 +262,8 @@ def main() -> None:
             "psnr_scene": pick("psnr_scene"),
             "psnr_changed": pick("psnr_changed"),
             "by_range": {
-                rng: {k: pick(k, rng) for k in ("psnr", "ssim", "psnr_scene", "psnr_changed")} for rng in args.ranges
+                rng: {k: pick(k, rng) for k in ("psnr", "ssim", "psnr_scene", "psnr_changed", "depth_err_mm")}
+                for rng in args.ranges
             },
             "sec_per_pair": {k: round(v, 5) for k, v in sec.items()},
             "evals_per_pair": {v: 0 for v in [*variants, "oracle"]},

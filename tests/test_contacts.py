@@ -70,7 +70,7 @@ CONTACT = np.r_[np.zeros(12, bool), np.ones(8, bool), np.zeros(10, bool)]
 
 
 def test_registry_lists_every_method_and_rejects_unknown_names():
-    assert {"proprio", "depth", "depth_boundary", "ssim", "hybrid", "sam2"} <= set(available_methods())
+    assert {"proprio", "depth", "depth_boundary", "comotion", "ssim", "hybrid", "sam2"} <= set(available_methods())
     assert DEFAULT_METHOD in available_methods()
     with pytest.raises(ValueError, match="Unknown contact method 'nope'"):
         get_method("nope")
@@ -129,6 +129,30 @@ def test_image_methods_on_clear_contact_and_no_contact(method, kind):
     assert res.per_arm.shape == (len(CONTACT), 2)
     assert precision_recall_f1(res.left, CONTACT)[2] == 1.0
     assert not res.right.any()
+
+
+def test_comotion_sees_an_object_that_moves_with_the_gripper():
+    ep = synthetic(CONTACT, "between")
+    n = len(CONTACT)
+    ep.state[:, :6] = np.arange(n)[:, None] * 0.01  # the left arm moves all along
+    obj = ~finger_mask()
+    obj[:30] = False
+    for t in np.flatnonzero(CONTACT):
+        ep.depth["left"][t][obj] = 0.15  # a pushed object, fixed in the view next to the fingers
+    masks = GripperMasks.constant({"left": finger_mask(), "right": finger_mask()})
+    res = detect_contacts(ep, "comotion", masks=masks, ring_px=8)
+    assert res.left[CONTACT][1:].all() and not res.left[~CONTACT].any()
+    assert not res.right.any()  # the right arm does not move: a static view there proves nothing
+
+
+def test_hybrid_combines_holding_and_image_cues():
+    ep = synthetic(CONTACT, "side")
+    ep.state[:, 13] = 0.7  # the right gripper holds something the whole time
+    ep.action[:, 13] = 1.0
+    masks = GripperMasks.constant({"left": finger_mask(), "right": finger_mask()})
+    res = detect_contacts(ep, "hybrid", depth_params={"masks": masks})
+    assert (res.left == CONTACT).all() and res.right.all()
+    assert (res.combined == (CONTACT | True)).all()
 
 
 def test_masks_are_found_from_the_images_alone():

@@ -103,6 +103,8 @@ def test_warp_moves_a_textured_plane_by_the_right_offset(method: str, depth: flo
         # everything but a pixel ring next to the gripper (dropped on purpose) is reprojected, not filled
         expected = ~grip[:, : 128 - shift_px] & ~grip[:, shift_px:]
         assert valid.sum() > 0.95 * expected.sum()
+        # the target depth comes along (a plane moved parallel to itself keeps its depth)
+        np.testing.assert_allclose(out.depth[a][0][out.valid[a][0]], depth, atol=1e-5)
         # the strip the source never saw is a hole, filled in (and flagged)
         assert not out.valid[a][0][:32, 128 - shift_px :].any()
 

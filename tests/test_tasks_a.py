@@ -4,14 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-import gym_dcoda
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
+
+import gym_dcoda
 from gym_dcoda.base_env import BimanualUR5eEnv
 from gym_dcoda.tasks.push_buttons import TRAVEL
-from gymnasium.utils.env_checker import check_env
 
 NAMES = ("coordinated_lift_tray", "coordinated_push_box", "dual_push_buttons")
 SEEDS = (0, 17, 42)

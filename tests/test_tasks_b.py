@@ -128,6 +128,16 @@ def test_rope_needs_both_ends_in_their_own_areas():
     env.close()
 
 
+def test_rope_layouts_always_leave_work_to_do():
+    # the layout sampler rejects placements with an end in (or next to) its area; it must
+    # always find one (an earlier version looped forever on seed 67)
+    task = straighten_rope.BimanualStraightenRope()
+    for seed in range(300):
+        heading, start, _, tgt = task.sample_layout(np.random.default_rng(seed))
+        assert len(heading) == straighten_rope.N_LINKS
+        assert start[1] < tgt["right"][1] and tgt["left"][1] < tgt["right"][1]
+
+
 def test_drawer_must_be_lifted_high_enough():
     env = gym_dcoda.make_env("lift_drawer", render_images=False)
     env.reset(seed=0)

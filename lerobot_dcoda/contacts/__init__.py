@@ -11,9 +11,11 @@ Public API::
     results = detect_dataset_contacts(source_dataset)       # {episode_index: ContactResult}, masks fitted once
 
 Methods (``available_methods()``): ``proprio`` (state/action only), ``depth`` (the paper's depth
-test), ``depth_boundary`` (depth continuity at the gripper silhouette), ``ssim`` (the paper's
-RGB-only test), ``hybrid`` (default: proprio OR depth_boundary) and ``sam2`` (needs SAM2 and a local
-checkpoint). Gripper masks come from the images (:mod:`.masks`), never from downloaded weights.
+test), ``depth_boundary`` (depth continuity at the gripper silhouette), ``comotion`` (an object
+static next to a moving gripper), ``ssim`` (the paper's RGB-only test), ``hybrid`` (the default:
+gripper holding OR depth boundary OR co-motion of a closed empty gripper, see :mod:`.hybrid`) and
+``sam2`` (needs SAM2 and a local checkpoint). Gripper masks come from the images (:mod:`.masks`),
+never from downloaded weights.
 """
 
 from __future__ import annotations

@@ -139,11 +139,16 @@ class DepthBoundaryContacts(ContactMethod):
     at 6 cm plus the finger pads' thickness). Frames whose fingers are moving get no image evidence
     (:func:`gripper_moving`): no mask fits them, and scoring them anyway gave false contacts on every
     closing gripper (measured: dual_push_buttons precision 0.37 -> 0.56).
+
+    ``min_pixels = 0.006`` (~100 px at 128 x 128) was chosen on 5 episodes per task (seeds 0-4) and
+    checked on 3 held-out ones (seeds 1000-1002): 0.0055-0.0065 keeps lift ball, lift tray, rope,
+    lift drawer and push buttons at F1 >= 0.95 on both sets. Push buttons is the tight one (its
+    contact frames score 0.006-0.007, the approach 0.0045-0.0055); 0.005 loses it (F1 0.63-0.72).
     """
 
     tol_m: float = 0.004
     ring_px: int = 3
-    min_pixels: float = 0.005
+    min_pixels: float = 0.006
     min_run: int = 1
     moving_tol: float = 0.02  # gripper-opening change per frame above which a frame's mask is unknown
     masks: GripperMasks | None = None
@@ -190,4 +195,62 @@ class DepthBoundaryContacts(ContactMethod):
             score[gripper_moving(episode.gripper(arm), n, self.moving_tol), a] = 0.0
         flags = score > self.min_pixels
         flags = np.stack([debounce(flags[:, a], self.min_run) for a in range(2)], axis=1)
+        return ContactResult(flags, self.name, score)
+
+
+@register_method("comotion")
+@dataclass
+class CoMotionContacts(ContactMethod):
+    """Contact as an object that moves rigidly with the gripper: static next to it while the arm moves.
+
+    A pushed or carried object keeps its place in the wrist view (the camera moves with the
+    gripper), while anything merely nearby shifts as the arm moves. Per frame and arm: among the
+    non-gripper pixels within ``ring_px`` of the gripper mask that are nearer than ``near_m``, the
+    fraction whose depth changed by less than ``tol_m`` since the previous frame; contact if above
+    ``min_static`` while some arm joint moved more than ``min_joint_step`` rad (an arm at rest sees
+    everything static). Not in the paper; it is the cue that sees pushes with closed fingers,
+    where the contact itself is hidden behind the gripper (measured: push box F1 0.78, push block
+    0.86 alone). Frames with moving fingers get no evidence (no mask fits them).
+    """
+
+    ring_px: int = 12
+    near_m: float = 0.3
+    tol_m: float = 0.0015
+    min_static: float = 0.8
+    min_joint_step: float = 0.002
+    moving_tol: float = 0.02
+    masks: GripperMasks | None = None
+    mask_params: dict = field(default_factory=lambda: {"min_stable": 0.7})
+
+    needs = frozenset({"state", "depth"})
+
+    def fit(self, episodes: Sequence[ContactInputs]) -> CoMotionContacts:
+        if self.masks is None:
+            for ep in episodes:
+                self.check(ep)
+            self.masks = estimate_masks(episodes, source="depth", **self.mask_params)
+        return self
+
+    def detect(self, episode: ContactInputs) -> ContactResult:
+        self.check(episode)
+        if self.masks is None:
+            self.fit([episode])
+        assert self.masks is not None and episode.depth is not None
+        n = len(episode)
+        score = np.zeros((n, 2))
+        flags = np.zeros((n, 2), bool)
+        k = np.ones((2 * self.ring_px + 1,) * 2, np.uint8)
+        for a, arm in enumerate(ARMS):
+            masks = self.masks.for_frames(arm, episode.gripper(arm), n)
+            depth = episode.depth[arm]
+            q = episode.state[:, episode.arms[arm].state_joints]
+            step = np.r_[0.0, np.abs(np.diff(q, axis=0)).max(axis=1)] if n > 1 else np.zeros(n)
+            for t in range(1, n):
+                ring = cv2.dilate(masks[t].astype(np.uint8), k).astype(bool) & ~masks[t]
+                near = ring & (depth[t] > 0) & (depth[t] < self.near_m)
+                if ring.any():
+                    static = near & (np.abs(depth[t] - depth[t - 1]) < self.tol_m)
+                    score[t, a] = np.count_nonzero(static) / np.count_nonzero(ring)
+            score[gripper_moving(episode.gripper(arm), n, self.moving_tol), a] = 0.0
+            flags[:, a] = (score[:, a] > self.min_static) & (step > self.min_joint_step)
         return ContactResult(flags, self.name, score)

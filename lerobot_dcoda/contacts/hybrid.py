@@ -1,9 +1,21 @@
-"""The default detector: proprioceptive gripper-holding OR depth at the gripper boundary.
+"""The default detector: one cue per gripper situation, chosen by measurement (``benchmarks/contacts.py``).
 
-Chosen by measurement (``benchmarks/contacts.py``, ``benchmarks/results/contacts.json``): the
-gripper-holding cue is exact for grasps (the fingers stall short of full closure) and needs no
-images, the depth-boundary test catches open-fingered squeezes and side contacts the gripper cue
-cannot see. Without depth the image half falls back to the paper's SSIM test.
+Per frame and arm, OR of:
+
+* **holding** (proprioception, :mod:`.proprio`): the gripper is commanded closed and stalled short of
+  full closure. Exact for grasps (lift tray, rope) and needs no images.
+* **depth boundary** (:class:`~.depth.DepthBoundaryContacts`): the scene continues the gripper's
+  depth across its silhouette. Catches open-fingered squeezes and side contacts (lift ball, lift
+  drawer) and fingertip presses (push buttons). A cue that fires on nearly every frame of a
+  gripper-opening bin over the whole dataset (more than ``max_fire``) says nothing about contact
+  there (an object always next to the gripper, or a poor mask) and is switched off for that bin.
+* **co-motion** (:class:`~.depth.CoMotionContacts`), only while the gripper is closed and empty
+  (commanded closed, fully closed): the fingers are being used as a pusher, the contact itself is
+  hidden behind them, and a pushed object shows up as static next to a moving gripper (push box,
+  push block).
+
+Without depth the image cues are skipped (the paper's SSIM test measured far worse, see
+``benchmarks/results/contacts.json``; ``use_ssim_without_depth=True`` adds it anyway).
 """
 
 from __future__ import annotations
@@ -11,8 +23,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from .base import ContactInputs, ContactMethod, ContactResult, register_method
-from .depth import DepthBoundaryContacts
+import numpy as np
+
+from .base import ARMS, ContactInputs, ContactMethod, ContactResult, register_method
+from .depth import CoMotionContacts, DepthBoundaryContacts
 from .proprio import ProprioContacts
 from .ssim import SSIMContacts
 
@@ -20,39 +34,80 @@ from .ssim import SSIMContacts
 @register_method("hybrid")
 @dataclass
 class HybridContacts(ContactMethod):
-    """OR of :class:`ProprioContacts` and :class:`DepthBoundaryContacts` (SSIM when there is no depth)."""
+    """Holding OR depth boundary OR (closed-and-empty gripper AND co-motion); see the module docstring."""
 
     proprio_params: dict = field(default_factory=dict)
     depth_params: dict = field(default_factory=dict)
+    comotion_params: dict = field(default_factory=dict)
     ssim_params: dict = field(default_factory=dict)
+    max_fire: float = 0.8
+    use_comotion: bool = True
     use_ssim_without_depth: bool = False
 
     needs = frozenset({"state", "action"})
 
     def __post_init__(self) -> None:
         self.proprio = ProprioContacts(**self.proprio_params)
-        self.vision: ContactMethod | None = None
-
-    def _vision_for(self, episode: ContactInputs) -> ContactMethod | None:
-        if self.vision is None:
-            if episode.depth is not None:
-                self.vision = DepthBoundaryContacts(**self.depth_params)
-            elif episode.rgb is not None and self.use_ssim_without_depth:
-                self.vision = SSIMContacts(**self.ssim_params)
-        return self.vision
+        self.boundary = DepthBoundaryContacts(**self.depth_params)
+        self.comotion = CoMotionContacts(**self.comotion_params)
+        self.ssim = SSIMContacts(**self.ssim_params)
+        # per arm: which gripper-opening bins the depth-boundary cue is trusted in
+        self.boundary_ok: dict[str, np.ndarray] = {}
 
     def fit(self, episodes: Sequence[ContactInputs]) -> HybridContacts:
         self.proprio.fit(episodes)
-        vision = self._vision_for(episodes[0]) if episodes else None
-        if vision is not None:
-            vision.fit(episodes)
+        with_depth = [ep for ep in episodes if ep.depth is not None]
+        if with_depth:
+            self.boundary.fit(with_depth)
+            self.comotion.masks = self.boundary.masks
+            assert self.boundary.masks is not None
+            n_bins = len(self.boundary.masks.bin_edges) - 1
+            fired = {arm: np.zeros(n_bins) for arm in ARMS}
+            total = {arm: np.zeros(n_bins) for arm in ARMS}
+            for ep in with_depth:
+                res = self.boundary.detect(ep)
+                for a, arm in enumerate(ARMS):
+                    bins = self.boundary.masks.bin_of(ep.gripper(arm), len(ep))
+                    np.add.at(fired[arm], bins, res.per_arm[:, a])
+                    np.add.at(total[arm], bins, 1)
+            self.boundary_ok = {arm: fired[arm] <= self.max_fire * np.maximum(total[arm], 1) for arm in ARMS}
+        elif self.use_ssim_without_depth and episodes and episodes[0].rgb is not None:
+            self.ssim.fit(episodes)
         return self
 
     def detect(self, episode: ContactInputs) -> ContactResult:
         prop = self.proprio.detect(episode)
-        vision = self._vision_for(episode)
-        if vision is None:
-            return ContactResult(prop.per_arm, self.name, prop.score, {"proprio": prop.per_arm})
-        vis = vision.detect(episode)
-        flags = prop.per_arm | vis.per_arm
-        return ContactResult(flags, self.name, vis.score, {"proprio": prop.per_arm, vision.name: vis.per_arm})
+        holding = prop.info["gripper_holding"]
+        flags = prop.per_arm.copy()
+        info: dict = {"proprio": prop.per_arm}
+        score = prop.score
+        if episode.depth is not None:
+            if self.boundary.masks is None:
+                self.fit([episode])
+            assert self.boundary.masks is not None
+            bnd = self.boundary.detect(episode)
+            n = len(episode)
+            for a, arm in enumerate(ARMS):
+                ok = self.boundary_ok.get(arm)
+                if ok is not None:
+                    bnd.per_arm[:, a] &= ok[self.boundary.masks.bin_of(episode.gripper(arm), n)]
+            flags |= bnd.per_arm
+            info["depth_boundary"] = bnd.per_arm
+            score = bnd.score
+            if self.use_comotion:
+                co = self.comotion.detect(episode)
+                empty = np.zeros_like(holding)
+                for a, arm in enumerate(ARMS):
+                    g, cmd = episode.gripper(arm), episode.gripper(arm, "action")
+                    if g is not None and cmd is not None:
+                        closed = cmd > self.proprio.closed_command
+                        empty[:, a] = closed & (g >= self.proprio.hold_below) & ~holding[:, a]
+                flags |= co.per_arm & empty
+                info["comotion"] = co.per_arm & empty
+        elif self.use_ssim_without_depth and episode.rgb is not None:
+            if self.ssim.masks is None:
+                self.ssim.fit([episode])
+            vis = self.ssim.detect(episode)
+            flags |= vis.per_arm
+            info["ssim"] = vis.per_arm
+        return ContactResult(flags, self.name, score, info)

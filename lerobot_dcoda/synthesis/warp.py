@@ -31,6 +31,7 @@ RGB-only datasets cannot be warped: :class:`~.base.MissingDepthError` says so an
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -82,6 +83,8 @@ class WarpConfig(SynthesizerConfig):
     # from the source view's segmentation (oracle.sim_part_motion). Off: the scene is assumed static,
     # which is all a real RGB-D dataset without part masks allows.
     sim_scene_motion: bool = False
+    # Also produce the target depth map (SynthesisResult.depth), e.g. for the augmented dataset's depth frames.
+    target_depth: bool = True
     # Depths at or below this (m) are treated as missing (sensor holes read as 0).
     min_depth: float = 1e-3
 
@@ -90,6 +93,14 @@ class WarpConfig(SynthesizerConfig):
             raise ValueError(f"warp method must be one of {WARP_METHODS}, got {self.method!r}")
         if self.inpaint not in (*INPAINT_METHODS, "none"):
             raise ValueError(f"inpaint must be one of {(*INPAINT_METHODS, 'none')}, got {self.inpaint!r}")
+
+
+class WarpedView(NamedTuple):
+    """One warped view: the image, which pixels are observed (not filled in), and the target depth."""
+
+    image: np.ndarray
+    valid: np.ndarray
+    depth: np.ndarray | None
 
 
 def _pixel_grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -157,11 +168,15 @@ def warp_view(
     cfg: WarpConfig | None = None,
     part_labels: np.ndarray | None = None,
     part_motions: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Warp one RGB-D view to the camera ``C T``; returns ``(uint8 (H, W, 3) image, bool (H, W) valid)``.
+) -> WarpedView:
+    """Warp one RGB-D view to the camera ``C T``: ``(uint8 (H, W, 3) image, bool (H, W) valid, depth)``.
 
     ``valid`` is True where the output comes from observed content (reprojected scene or the fixed
-    gripper), False where it was inpainted. Optional scene motion: ``part_labels`` ``int (H, W)`` assigns
+    gripper), False where it was inpainted. ``depth`` (``float32 (H, W)`` m, or None unless
+    ``cfg.target_depth``) is the target view's depth: reprojected, the gripper's own, holes inpainted from
+    the background, so that an augmented dataset's depth frames agree with its RGB.
+
+    Optional scene motion: ``part_labels`` ``int (H, W)`` assigns
     each source pixel a rigid part, ``part_motions`` ``(L, 4, 4)`` moves part ``l`` in the SOURCE camera
     frame (``X -> A_l X``; part 0 static, ``A_0 = I``): e.g. the other arm, which the other perturbation
     moves, or a grasped object under a shared translation.
@@ -204,6 +219,7 @@ def warp_view(
         out[lin[order]] = rgb[scene][ok][order]
         out = out.reshape(h, w, 3)
         valid = np.isfinite(zbuf)
+        zmap = zbuf
     else:
         tlab = np.zeros(h * w, np.int64)
         tlab[lin[order]] = lab[order]
@@ -236,14 +252,21 @@ def warp_view(
     out = np.where(valid[..., None], out, 0).astype(np.uint8)
     holes = ~valid & ~grip
     if cfg.inpaint != "none" and holes.any():
-        # the gripper is part of the inpainting mask so that no gripper colour bleeds into the holes
+        # the gripper is part of the inpainting mask so that no gripper colour bleeds into the holes (a band
+        # of it near the holes is not enough: filled gripper pixels would be used as sources, -0.2 dB)
         mask = (holes | grip).astype(np.uint8)
         if mask.all():
             out[:] = 0
         else:
             out = cv2.inpaint(out, mask, cfg.inpaint_radius, INPAINT_METHODS[cfg.inpaint])
     out[grip] = rgb[grip]
-    return out, valid | grip
+    tdepth = None
+    if cfg.target_depth:
+        tdepth = np.where(valid, zmap, 0.0).astype(np.float32)
+        if holes.any() and not (holes | grip).all():
+            tdepth = cv2.inpaint(tdepth, (holes | grip).astype(np.uint8), cfg.inpaint_radius, cv2.INPAINT_TELEA)
+        tdepth[grip] = depth[grip]
+    return WarpedView(out, valid | grip, tdepth)
 
 
 @register_synthesizer("warp", WarpConfig)
@@ -287,6 +310,7 @@ class WarpSynthesizer(Synthesizer):
             labels, motions = sim_part_motion(batch.sim, batch.arms)
         images: dict[str, np.ndarray] = {}
         valid: dict[str, np.ndarray] = {}
+        depth: dict[str, np.ndarray] = {}
         for arm in batch.arms:
             src, dep, tp, k = batch.images[arm], batch.depth[arm], batch.perturbations[arm], batch.intrinsics[arm]
             m = masks[arm]
@@ -303,7 +327,9 @@ class WarpSynthesizer(Synthesizer):
                 )
                 for i in range(len(src))
             ]
-            images[arm] = np.stack([o[0] for o in outs])
-            valid[arm] = np.stack([o[1] for o in outs])
+            images[arm] = np.stack([o.image for o in outs])
+            valid[arm] = np.stack([o.valid for o in outs])
+            if self.config.target_depth:
+                depth[arm] = np.stack([o.depth for o in outs])
         fill = {a: float(1.0 - valid[a].mean()) for a in batch.arms}
-        return SynthesisResult(images=images, valid=valid, info={"inpainted_fraction": fill})
+        return SynthesisResult(images=images, valid=valid, depth=depth or None, info={"inpainted_fraction": fill})

@@ -33,7 +33,7 @@ TARGET_HALF = (0.045, 0.045)
 TARGET_GAP = 0.42  # distance between the two target centres
 END_MAX_Z = 0.04  # an end lifted higher than this is not "in" the area
 MAX_CHORD_YAW = np.deg2rad(25.0)
-GRASP_Z = 0.02  # pinch height when grasping: the pads straddle the rope without touching the table
+GRASP_Z = 0.02  # pinch height when grasping: mid-window (0.014-0.026 m works); pads straddle the equator
 CARRY_Z = 0.07
 # Light links spinning fast make the chain's velocity terms blow up under the semi-implicit
 # integrator: every dof, the root's included, gets damping and (reflected) rotor inertia.
@@ -170,31 +170,36 @@ class BimanualStraightenRope(Task):
             if ends_ok:
                 return heading, pts
 
+    def sample_layout(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float, dict[str, np.ndarray]]:
+        """Link headings, rope start point, yaw of the first link, and the two target centres.
+
+        Targets lie anywhere in their region except where an end already lies in (or next to)
+        its area, so that every episode starts with both ends to be moved; a rope placement for
+        which no such targets exist (both ends hugging their areas' y band) is drawn again.
+        """
+        while True:
+            heading, pts = self._random_shape(rng)
+            chord = pts[-1] - pts[0]
+            # Rotate the chord onto +y (left end at -y), then by a random yaw, and centre the rope.
+            rot = np.pi / 2 - np.arctan2(chord[1], chord[0]) + rng.uniform(-MAX_CHORD_YAW, MAX_CHORD_YAW)
+            c, s = np.cos(rot), np.sin(rot)
+            pts = pts @ np.array([[c, s], [-s, c]]) - pts.mean(0) @ np.array([[c, s], [-s, c]])
+            pts = pts + rng.uniform(self.rope_low, self.rope_high)
+            ends = {"left": pts[0], "right": pts[-1]}
+            for _ in range(20):
+                centre = rng.uniform(self.target_low, self.target_high)
+                tgt = {a: centre + (0, sgn * TARGET_GAP / 2) for a, sgn in (("left", -1), ("right", 1))}
+                if all(np.any(np.abs(ends[a] - tgt[a]) > np.asarray(TARGET_HALF) + 0.02) for a in tgt):
+                    return heading, pts[0], heading[0] + rot, tgt
+
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
-        heading, pts = self._random_shape(rng)
-        chord = pts[-1] - pts[0]
-        # Rotate the chord onto +y (left end at -y), then by a random yaw, and centre the rope.
-        rot = np.pi / 2 - np.arctan2(chord[1], chord[0]) + rng.uniform(-MAX_CHORD_YAW, MAX_CHORD_YAW)
-        c, s = np.cos(rot), np.sin(rot)
-        pts = pts @ np.array([[c, s], [-s, c]])
-        mid = rng.uniform(self.rope_low, self.rope_high)
-        start = pts[0] - pts.mean(0) + mid
+        heading, start, h0, tgt = self.sample_layout(rng)
         m, d = env.model, env.data
         adr = m.jnt_qposadr[m.joint("rope_joint").id]
-        h0 = heading[0] + rot
         d.qpos[adr : adr + 7] = [start[0], start[1], RADIUS, np.cos(h0 / 2), 0, 0, np.sin(h0 / 2)]
         for i in range(1, N_LINKS):
-            b = heading[i] - heading[i - 1]
-            d.qpos[m.jnt_qposadr[m.joint(f"rope_yaw_{i}").id]] = b
+            d.qpos[m.jnt_qposadr[m.joint(f"rope_yaw_{i}").id]] = heading[i] - heading[i - 1]
             d.qpos[m.jnt_qposadr[m.joint(f"rope_pitch_{i}").id]] = 0.0
-        # Targets anywhere in their region, except where an end already lies in (or next to)
-        # its area: every episode starts with both ends to be moved.
-        ends = {"left": pts[0] - pts.mean(0) + mid, "right": pts[-1] - pts.mean(0) + mid}
-        while True:
-            centre = rng.uniform(self.target_low, self.target_high)
-            tgt = {a: centre + (0, sgn * TARGET_GAP / 2) for a, sgn in (("left", -1), ("right", 1))}
-            if all(np.any(np.abs(ends[a] - tgt[a]) > np.asarray(TARGET_HALF) + 0.02) for a in tgt):
-                break
         for arm, xy in tgt.items():
             d.mocap_pos[m.body(f"target_{arm}").mocapid[0]] = (*xy, 0.0005)
 

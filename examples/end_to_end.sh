@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# record -> augment -> train ACT -> eval, on a small CPU-sized config (about 15-20 minutes on 2 cores).
+#   bash examples/end_to_end.sh [task] [workdir]
+# The learned D-CODA model (train-model) is not bundled yet: this uses the training-free `warp` synthesizer.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+TASK=${1:-coordinated_lift_ball}
+WORK=${2:-outputs/example_$TASK}
+export HF_HUB_OFFLINE=1
+BIN=.venv/bin
+
+# 1. Demonstrations from the scripted expert (seeds 0.., successful episodes only).
+$BIN/lerobot-dcoda record --task "$TASK" --num-episodes 10 --repo-id "local/${TASK}" --root "$WORK/demos" --overwrite
+
+# 2. D-CODA: every 6th state replaced by a perturbed twin with synthesised wrist views and IK-relabelled joints.
+$BIN/lerobot-dcoda augment --repo-id "local/${TASK}" --root "$WORK/demos" \
+  --output-repo-id "local/${TASK}_dcoda" --output-root "$WORK/augmented" --synthesizer warp --overwrite
+$BIN/lerobot-dcoda visualize --repo-id "local/${TASK}_dcoda" --root "$WORK/augmented" --output-dir "$WORK/visualize"
+
+# 3. ACT on original + augmented data: the paper's config, shrunk to fit a CPU (smaller model, few steps).
+rm -rf "$WORK/train"
+$BIN/lerobot-train --config_path=policies/act_dcoda_chunk15.yaml \
+  --dataset.repo_id="local/${TASK}_dcoda" --dataset.root="$WORK/augmented" \
+  --policy.device=cpu --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_decoder_layers=1 \
+  --batch_size=8 --steps=1500 --save_freq=1500 --num_workers=0 --output_dir="$WORK/train"
+
+# 4. Success rate in the simulator, seeds disjoint from the demonstrations.
+$BIN/lerobot-dcoda eval --policy-path "$WORK/train/checkpoints/last/pretrained_model" --task "$TASK" \
+  --n-episodes 10 --output-dir "$WORK/eval"
