@@ -68,7 +68,9 @@ class DepthContacts(ContactMethod):
     z_max: float = 2.2
     max_depth_m: float = 0.15
     margin_m: float = 0.0  # added to the fingertip depth: > 0 also counts objects just beyond the tips
-    min_pixels: float = 0.01  # fraction of the image (the reference: 1000 px)
+    # fraction of the image; the reference's 1000 px is 0.061 at 128 x 128. Measured mean F1 over the 7
+    # tasks: 0.01 -> 0.32, 0.035 -> 0.25, 0.061 -> 0.23 (lift ball 0.97 / 1.00 / 0.97, drawer 0.75 / 0.29 / 0.20)
+    min_pixels: float = 0.01
     exclude_px: int = 2  # pixels around the gripper mask not counted (edge noise)
     min_run: int = 1  # debounce: drop contact / gap runs shorter than this many frames
     moving_tol: float = 0.02  # gripper-opening change per frame above which a frame's mask is unknown

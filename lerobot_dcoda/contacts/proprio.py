@@ -18,10 +18,13 @@ works for datasets without wrist images of the gripper. Two cues per arm, OR-ed:
   squares over the whole dataset, contacts being a minority) and the residual is the unexplained
   part. Contact is on while the largest residual exceeds ``track_on`` rad, with hysteresis
   (stays on down to ``track_off``) and debouncing (``min_run`` frames). Measured on the simulator
-  (``benchmarks/contacts.py``): its position servos are stiff, so in contact the residual stays
-  below ~0.015 rad while free motion reaches 0.02-0.04 rad: the cue cannot separate contact there,
-  and the defaults (0.05 / 0.03 rad) keep it from firing in free motion. On compliant real arms,
-  where pushing leaves a steady error, lower ``track_on`` after measuring a few episodes.
+  (``benchmarks/contacts.py``, ``proprio_measurements`` in its results): free-motion residuals reach
+  p99 0.0014-0.020 rad (max 0.021, lift tray), contact frames have p50 0.0002-0.005 rad: its
+  position servos are stiff and its experts slow down in contact, so the cue cannot separate
+  contact there (best F1 over all thresholds <= 0.76 per task). The defaults (on 0.05 / off
+  0.03 rad, ~2.5x the largest free-motion residual) keep it from firing in free motion; on
+  compliant real arms, where pushing leaves a steady error, lower ``track_on`` after measuring a
+  few episodes.
 
 Known blind spots, measured: open-fingered squeezes (lift ball, lift drawer) and pushes with
 already-closed fingers (push box, push buttons, push block) leave no gripper cue.
