@@ -39,15 +39,30 @@ def machine_info() -> dict:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        # the machine is shared: the load when the result was written says how noisy the timings are
+        "load_average": list(os.getloadavg()),
         "commit": commit,
         "versions": {p: version(p) for p in ("mujoco", "torch", "lerobot", "gymnasium", "pytorch-kinematics", "scipy")},
     }
 
 
-def write_result(name: str, payload: dict) -> Path:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.json"
-    path.write_text(json.dumps({**payload, "machine": machine_info()}, indent=2))
+def torch_run_info() -> dict:
+    """What the torch-based benchmarks add: threads (2 shared cores skew timings)."""
+    import torch
+
+    from lerobot_dcoda.robots.kinematics import TORCH_THREADS
+
+    return {
+        "cpu_count": os.cpu_count(),
+        "torch_threads_default": torch.get_num_threads(),
+        "torch_threads_in_kinematics": TORCH_THREADS,
+    }
+
+
+def write_result(name: str, payload: dict, path: Path | None = None) -> Path:
+    path = Path(path) if path is not None else RESULTS / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({**payload, "machine": machine_info()}, indent=2) + "\n")
     print(f"wrote {path}")
     return path
 

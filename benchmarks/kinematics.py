@@ -10,42 +10,17 @@ rotation of 0-0.1 rad, seeded with that frame's own joints. Solved: < 1 mm and <
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
-from _common import write_result
+from _common import torch_run_info, write_result
 from expert_episodes import ARMS, record
 
 from lerobot_dcoda.robots.kinematics import BimanualKinematics, IKConfig
 from lerobot_dcoda.robots.poses import axis_angle_to_matrix, make_pose, pose_error, random_unit_vectors
 
 OUT = Path(__file__).resolve().parent / "results" / "kinematics.json"
-
-
-def _run_info() -> dict:
-    """What the shared machine info lacks: torch threads and the load (2 shared cores skew timings)."""
-    import os
-
-    import torch
-
-    from lerobot_dcoda.robots.kinematics import TORCH_THREADS
-
-    return {
-        "cpu_count": os.cpu_count(),
-        "torch_threads_default": torch.get_num_threads(),
-        "torch_threads_in_kinematics": TORCH_THREADS,
-        "load_average_at_start": list(os.getloadavg()),
-    }
-
-
-def _write(path: Path, result: dict) -> Path:
-    from _common import machine_info
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({**result, "machine": machine_info()}, indent=2) + "\n")
-    return path
 
 
 def main() -> None:
@@ -55,7 +30,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="timing repeats (median reported)")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
-    info = _run_info()
+    info = torch_run_info()
     kin = BimanualKinematics("dcoda_bimanual_ur5e")
 
     import gym_dcoda
@@ -159,7 +134,7 @@ def main() -> None:
         "record_seconds": rec_s,
         "run": info,
     }
-    out = write_result(args.out.stem, result) if args.out == OUT else _write(args.out, result)
+    out = write_result(args.out.stem, result, path=args.out)
 
     rows = [
         ("frames (x2 arms)", f"{n}"),

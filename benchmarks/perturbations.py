@@ -10,12 +10,11 @@ object (the simulator's ground truth, ``env.gripper_object_contact()``).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
-from _common import write_result
+from _common import torch_run_info, write_result
 from expert_episodes import ARMS, record
 
 from lerobot_dcoda.perturb.config import ROTATION_BOUNDS, PerturbConfig
@@ -108,30 +107,6 @@ def _contactless(kin, eps, every: int) -> dict:
     return out
 
 
-def _run_info() -> dict:
-    """What the shared machine info lacks: torch threads and the load (2 shared cores skew timings)."""
-    import os
-
-    import torch
-
-    from lerobot_dcoda.robots.kinematics import TORCH_THREADS
-
-    return {
-        "cpu_count": os.cpu_count(),
-        "torch_threads_default": torch.get_num_threads(),
-        "torch_threads_in_kinematics": TORCH_THREADS,
-        "load_average_at_start": list(os.getloadavg()),
-    }
-
-
-def _write(path: Path, result: dict) -> Path:
-    from _common import machine_info
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({**result, "machine": machine_info()}, indent=2) + "\n")
-    return path
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", default="all", help="comma-separated task names, or 'all' registered tasks")
@@ -141,7 +116,7 @@ def main() -> None:
     ap.add_argument("--ik-probes", type=int, default=16, help="of those, checked with the full IK solver")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
-    info = _run_info()
+    info = torch_run_info()
     import gym_dcoda
 
     kin = BimanualKinematics("dcoda_bimanual_ur5e")
@@ -186,7 +161,7 @@ def main() -> None:
         "main_task": MAIN_TASK,
         "run": info,
     }
-    out = write_result(args.out.stem, result) if args.out == OUT else _write(args.out, result)
+    out = write_result(args.out.stem, result, path=args.out)
 
     print(f"perturbation benchmark ({info['cpu_count']} CPUs); contact-rich = either gripper touches the object")
     hdr = f"  {'task':<24}{'states':>7}{'feasible':>10}{'ms med':>8}{'ms p90':>8}{'nfev':>6}  binds (share of states)"

@@ -94,11 +94,31 @@ class AugmentConfig:
     overwrite: bool = False
     push_to_hub: bool = False
     private: bool = False
+    # Scale-out: process only shard `shard_index` of `num_shards` contiguous blocks of the selected episodes and
+    # write its twins alone (a shard dataset); `lerobot-dcoda merge-shards` assembles the shards into the dataset
+    # a single run gives. Default output repo id of a shard: <repo_id>_dcoda_shard-III-of-NNN.
+    num_shards: int = 1
+    shard_index: int = 0
     # Explicit layout overrides when the dataset's camera / joint names are not recognised.
     left_wrist_key: str | None = None
     right_wrist_key: str | None = None
     left_state_indices: list[int] | None = None
     right_state_indices: list[int] | None = None
+
+
+@dataclass
+class MergeShardsConfig:
+    """``lerobot-dcoda merge-shards``: one augmented dataset from the shard datasets of ``augment --num-shards``."""
+
+    # The source dataset the shards were made from (originals are copied from it, unless augmented_only).
+    repo_id: str | None = None
+    root: str | None = None
+    # Shard dataset directories (any order; `--shards DIR0 DIR1 ...`); all shards of one run are needed.
+    shards: list[str] | None = None
+    output_repo_id: str | None = None
+    output_root: str | None = None
+    augmented_only: bool = False
+    overwrite: bool = False
 
 
 @dataclass

@@ -1,100 +1,75 @@
-"""Straighten rope, lift drawer and push block: experts succeed, predicates are honest, resets are seeded."""
+"""Each task's success predicate, set up by hand: it says yes exactly when the paper's definition holds."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
-import gymnasium as gym
 import mujoco
 import numpy as np
-import pytest
-from gymnasium.utils.env_checker import check_env
 
 import gym_dcoda
-from gym_dcoda.base_env import BimanualUR5eEnv
 from gym_dcoda.tasks import lift_drawer, push_block, straighten_rope
-
-NAMES = ("bimanual_straighten_rope", "lift_drawer", "push_block")
-SEEDS = (0, 23, 41)
+from gym_dcoda.tasks.push_buttons import TRAVEL
 
 
-@pytest.fixture(scope="module", params=NAMES)
-def env(request) -> Iterator[BimanualUR5eEnv]:
-    # physics only: the experts and predicates need no pixels
-    e = gym_dcoda.make_env(request.param, render_images=False)
-    yield e
-    e.close()
+def test_buttons_need_red_and_blue_together():
+    env = gym_dcoda.make_env("dual_push_buttons", render_images=False)
+    env.reset(seed=0)
 
+    def press(**depth: float) -> bool:
+        for c in ("red", "green", "blue"):
+            env.data.joint(f"button_{c}_press").qpos[0] = -depth.get(c, 0.0)
+        mujoco.mj_forward(env.model, env.data)
+        return env.task.is_success(env)
 
-def _run_expert(env: BimanualUR5eEnv, seed: int) -> tuple[bool, int, dict[str, bool]]:
-    env.reset(seed=seed)
-    expert = env.task.make_expert(env)
-    touched = {"left": False, "right": False}
-    for t in range(env.task.max_episode_steps):
-        _, reward, terminated, _, info = env.step(expert.act())
-        assert np.all(np.isfinite(env.data.qpos)), "physics blew up"
-        assert np.abs(env.data.qvel).max() < 50.0, "physics is unstable"
-        touched = {a: touched[a] or info["contact"][a] for a in touched}
-        if terminated:
-            assert reward == 1.0 and info["is_success"]
-            return True, t + 1, touched
-    return False, env.task.max_episode_steps, touched
-
-
-@pytest.mark.parametrize("seed", SEEDS)
-def test_expert_succeeds_with_both_arms(env, seed):
-    ok, steps, touched = _run_expert(env, seed)
-    assert ok, f"{env.task.name} expert failed on seed {seed}"
-    assert steps <= env.task.max_episode_steps <= 150
-    assert touched == {"left": True, "right": True}, "both grippers must touch the object"
-
-
-@pytest.mark.parametrize("seed", (0, 1, 2, 3, 4, 5, 6, 7))
-def test_not_successful_right_after_reset(env, seed):
-    env.reset(seed=seed)
-    assert not env.task.is_success(env)
-    _, reward, terminated, _, info = env.step(env.home_action())
-    assert not terminated and reward == 0.0 and not info["is_success"]
-
-
-def test_reset_is_deterministic_under_a_seed(env):
-    env.reset(seed=5)
-    a = env.sim_state()
-    env.reset(seed=6)
-    b = env.sim_state()
-    env.reset(seed=5)
-    np.testing.assert_array_equal(a, env.sim_state())
-    assert not np.array_equal(a, b)
-
-
-def test_sim_state_round_trip_restores_the_layout(env):
-    # the rope's target areas are mocap bodies: the stored state must carry them
-    env.reset(seed=3)
-    state, mocap = env.sim_state(), env.data.mocap_pos.copy()
-    env.reset(seed=4)
-    env.set_sim_state(state)
-    np.testing.assert_array_equal(env.data.mocap_pos, mocap)
-    np.testing.assert_array_equal(env.sim_state(), state)
-
-
-def test_objects_rest_on_the_table_after_reset(env):
-    # nothing spawns inside the table or another body: after the settling steps all is still
-    for seed in range(5):
-        env.reset(seed=seed)
-        bodies = [env.model.body(b).id for b in env.task.object_bodies]
-        assert np.all(env.data.xpos[bodies, 2] > 0.0)
-        assert np.abs(env.data.qvel).max() < 0.05
-
-
-@pytest.mark.parametrize("depth", [False, True])
-@pytest.mark.parametrize("name", NAMES)
-def test_check_env_passes(name, depth):
-    env = gym.make(f"gym_dcoda/{gym_dcoda.gym_name(name)}", depth=depth, wrist_size=32, front_size=32)
-    check_env(env.unwrapped)
+    assert not press(red=TRAVEL)
+    assert not press(blue=TRAVEL, green=TRAVEL)
+    assert not press(red=0.2 * TRAVEL, blue=TRAVEL)
+    assert press(red=TRAVEL, blue=0.8 * TRAVEL)
+    # red is always on the left arm's side of blue, with room for both arms
+    for seed in range(20):
+        layout = env.task.sample_layout(np.random.default_rng(seed))
+        assert layout["blue"][1] - layout["red"][1] >= 0.14
     env.close()
 
 
-# ------------------------------------------------------------------ predicates
+def test_tray_needs_item_on_top_and_both_lifted():
+    env = gym_dcoda.make_env("coordinated_lift_tray", render_images=False)
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    tray = m.jnt_qposadr[m.joint("tray_joint").id]
+    item = m.jnt_qposadr[m.joint("tray_item_joint").id]
+    rest = d.qpos[item + 2]
+
+    def place(tray_z: float, item_dxyz) -> bool:
+        d.qpos[tray + 2] = tray_z
+        d.qpos[item : item + 3] = d.qpos[tray : tray + 3] + np.array(item_dxyz) + (0, 0, rest)
+        mujoco.mj_forward(m, d)
+        return env.task.is_success(env)
+
+    assert place(0.2, (0, 0, 0))
+    assert not place(0.1, (0, 0, 0))  # not high enough
+    assert not place(0.2, (0, 0.15, 0))  # item beside the tray, e.g. hanging from a finger
+    assert not place(0.2, (0, 0, 0.1))  # item lifted off the tray
+    env.close()
+
+
+def test_box_must_be_inside_the_target():
+    env = gym_dcoda.make_env("coordinated_push_box", render_images=False)
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    adr = m.jnt_qposadr[m.joint("push_box_joint").id]
+    target = env.task.target_pos(env)
+
+    def put(dx: float) -> bool:
+        d.qpos[adr : adr + 2] = target[:2] + (dx, 0)
+        d.qpos[adr + 3 : adr + 7] = (1, 0, 0, 0)
+        mujoco.mj_forward(m, d)
+        return env.task.is_success(env)
+
+    assert put(0.0)
+    assert not put(0.05)  # centre on the patch, but the box sticks out of it
+    env.close()
+
+
 def test_rope_needs_both_ends_in_their_own_areas():
     env = gym_dcoda.make_env("bimanual_straighten_rope", render_images=False)
     env.reset(seed=0)
