@@ -39,6 +39,7 @@ def machine_info() -> dict:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        "lp_num_threads": os.environ.get("LP_NUM_THREADS"),
         # the machine is shared: the load when the result was written says how noisy the timings are
         "load_average": list(os.getloadavg()),
         "commit": commit,

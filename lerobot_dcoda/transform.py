@@ -32,6 +32,34 @@ def _fill_nonfinite(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
     return out
 
 
+# Fields that say how a run is carried out, not what it computes: kept out of the recorded config so that a
+# resumed, overwritten, pushed or sharded run has the same provenance (and resume fingerprint) as a plain run.
+RUN_CONTROL_FIELDS = ("resume", "overwrite", "push_to_hub", "private", "num_shards", "shard_index")
+
+
+def shard_episodes(episodes: list[int], num_shards: int, shard_index: int) -> list[int]:
+    """Shard ``shard_index``'s contiguous block of ``episodes`` (sizes differ by at most one, larger first).
+
+    Contiguous blocks, so concatenating the shards' twins in shard order gives the single run's episode order.
+    """
+    if num_shards < 1:
+        raise ValueError(f"--num-shards must be >= 1, got {num_shards}")
+    if not 0 <= shard_index < num_shards:
+        raise ValueError(f"--shard-index must be in [0, {num_shards}) for --num-shards {num_shards}, got {shard_index}")
+    if num_shards > len(episodes):
+        raise ValueError(
+            f"--num-shards {num_shards} exceeds the {len(episodes)} selected episode(s); every shard needs one."
+        )
+    size, extra = divmod(len(episodes), num_shards)
+    start = shard_index * size + min(shard_index, extra)
+    return list(episodes[start : start + size + (shard_index < extra)])
+
+
+def recorded_config(cfg: AugmentConfig) -> dict[str, Any]:
+    """The augment config as stored in ``meta/dcoda.json`` (and the resume fingerprint): run-control fields dropped."""
+    return {k: v for k, v in asdict(cfg).items() if k not in RUN_CONTROL_FIELDS}
+
+
 class DCodaTransform:
     """The D-CODA transform for users' own training scripts.
 
@@ -60,7 +88,11 @@ class DCodaTransform:
         return LeRobotDataset(result.repo_id, root=result.root)
 
     # ------------------------------------------------------------------ set-up
-    def _open(self):
+    @property
+    def sharded(self) -> bool:
+        return self.cfg.num_shards > 1
+
+    def _open(self, episodes: list[int] | None = None):
         from .dataset.conventions import LayoutOverrides
         from .dataset.reader import open_source
 
@@ -71,10 +103,14 @@ class DCodaTransform:
             left_state_indices=c.left_state_indices,
             right_state_indices=c.right_state_indices,
         )
-        return open_source(c.repo_id, c.root, overrides=overrides, episodes=c.episodes)
+        chosen = c.episodes if episodes is None else episodes
+        return open_source(c.repo_id, c.root, overrides=overrides, episodes=chosen)
 
     def output_repo_id(self) -> str:
-        return self.cfg.output_repo_id or f"{self.cfg.repo_id}_dcoda"
+        if self.cfg.output_repo_id:
+            return self.cfg.output_repo_id
+        shard = f"_shard-{self.cfg.shard_index:03d}-of-{self.cfg.num_shards:03d}" if self.sharded else ""
+        return f"{self.cfg.repo_id}_dcoda{shard}"
 
     def output_root(self) -> Path:
         if self.cfg.output_root:
@@ -95,7 +131,18 @@ class DCodaTransform:
         c = self.cfg
         if not c.repo_id:
             raise ValueError("--repo-id is required (the source LeRobot dataset)")
+        if c.shard_index and not self.sharded:
+            raise ValueError(f"--shard-index {c.shard_index} needs --num-shards > 1")
+        if self.sharded and c.push_to_hub:
+            raise ValueError("a shard is not a finished dataset; push the output of `lerobot-dcoda merge-shards`")
         source = self._open()
+        selected = list(source.episode_indices)  # the whole run's episodes, whatever this shard does
+        shard = None
+        if self.sharded:
+            block = shard_episodes(selected, c.num_shards, c.shard_index)
+            shard = {"index": c.shard_index, "num_shards": c.num_shards, "episodes": block}
+            shard["selected_episodes"] = selected
+            source = self._open(episodes=block)
         profile = profile_for_robot_type(source.robot_type, override=c.robot_profile)
         kin = BimanualKinematics(profile)
         synth = make_synthesizer(c.synthesizer)
@@ -107,11 +154,9 @@ class DCodaTransform:
         perturb = PerturbConfig(seed=c.seed, replace_every=c.k, rotation_bound=c.rotation_bound)
         perturb.validate()
         contact = get_method(c.contact_method)
-        # Gripper masks (image methods) are calibrated on the first episodes, then detection streams.
-        calib = [
-            ContactInputs.from_episode(source.read_episode(i), fps=float(source.fps))
-            for i in source.episode_indices[:3]
-        ]
+        # Gripper masks (image methods) are calibrated on the first episodes, then detection streams. The first
+        # episodes of the whole selection, also in a shard, so that every shard detects contacts as one run would.
+        calib = [ContactInputs.from_episode(source.read_episode(i), fps=float(source.fps)) for i in selected[:3]]
         contact.fit(calib)
         env = self._sim_env(source) if synth.needs_sim else None
         state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_nonfinite": 0}
@@ -124,9 +169,14 @@ class DCodaTransform:
             self.output_root(),
             self.output_repo_id(),
             augment_episode,
-            config={"augment": asdict(c), "perturb": asdict(perturb), "profile": profile.name},
+            config={
+                "augment": recorded_config(c),
+                "perturb": asdict(perturb),
+                "profile": profile.name,
+                **({"shard": shard} if shard else {}),  # shard bookkeeping; merge-shards checks and drops it
+            },
             model={"id": c.synthesizer if synth.evals_per_pair == 0 else c.model, "synthesizer": c.synthesizer},
-            augmented_only=c.augmented_only,
+            augmented_only=c.augmented_only or self.sharded,  # a shard holds twins only; merge adds the originals
             resume=c.resume,
             overwrite=c.overwrite,
         )

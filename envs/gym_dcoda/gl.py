@@ -38,6 +38,10 @@ if os.environ["MUJOCO_GL"] == "osmesa" and not _has("OSMesa"):
     raise RenderBackendError(_HINT.format(tried="osmesa (libOSMesa not found)"))
 if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# Mesa's llvmpipe rasterises 128 px views with one thread as fast as with two, and faster when the
+# other core is busy (video encoding, a second env, torch): measured 23.8 vs 21.0 steps/s under load
+# (benchmarks/render_speed.py). Users can still export LP_NUM_THREADS.
+os.environ.setdefault("LP_NUM_THREADS", "1")
 
 _GL_MODULE = "mujoco.rendering.classic.gl_context"
 if not _USER_CHOSE and _GL_MODULE in sys.modules:

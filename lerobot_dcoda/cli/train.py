@@ -24,6 +24,7 @@ from .args import normalize_args
 
 PREFIX = "--dcoda."
 CACHE_EXCLUDED = {"output_repo_id", "output_root", "resume", "overwrite", "push_to_hub", "private"}
+CACHE_EXCLUDED |= {"num_shards", "shard_index"}  # refused below; excluded so existing cache keys stay valid
 
 
 def _value(args: list[str], name: str) -> str | None:
@@ -97,6 +98,8 @@ def main(argv: list[str]) -> None:
     cfg = augment_config(dcoda, train_args, config)
     if not cfg.repo_id:
         raise ValueError("give the source dataset as --dataset.repo_id=ID [--dataset.root=DIR] (or in the config file)")
+    if cfg.num_shards > 1:
+        raise ValueError("train augments the whole dataset; run `augment --num-shards` + `merge-shards` yourself")
     key = cache_key(cfg)
     name = cfg.repo_id.replace("/", "__")
     cfg.output_repo_id = f"{cfg.repo_id}_dcoda_{key}"
