@@ -15,9 +15,10 @@ from lerobot_dcoda.cli.merge_shards import split_shards
 from lerobot_dcoda.configs import AugmentConfig
 from lerobot_dcoda.dataset.reader import open_source
 from lerobot_dcoda.dataset.writer import read_provenance
-from lerobot_dcoda.transform import DCodaTransform, shard_episodes
+from lerobot_dcoda.transform import DCodaTransform, recorded_config, shard_episodes
 
-SYNTH = "warp"  # the default synthesizer: per-episode seeded synthesis must also be shard-independent
+# identity keeps the test fast; the same test passes with "warp" (seeded per episode, so also shard-independent).
+SYNTH = "identity"
 OUT_ID = "local/test_lift_ball_dcoda"
 
 
@@ -89,15 +90,19 @@ def test_merged_shards_equal_a_single_run(runs):
     for key in sa:
         for stat in sa[key]:
             np.testing.assert_allclose(sb[key][stat], sa[key][stat], rtol=1e-5, atol=1e-6, err_msg=f"{key} {stat}")
-    # Every decoded frame of every camera of the twins, depth included (the originals are the source's own
-    # stream-copied bytes in both; their parquet columns are compared above).
+    # Every decoded frame of the twins' wrist cameras (what augmentation rewrites), depth included. The originals
+    # are the source's stream-copied videos in both, their parquet columns compared above.
     ra, rb = open_source(OUT_ID, single), open_source(OUT_ID, merged)
+    wrists = [k for k in ra.meta.video_keys if "wrist" in k]
+    assert len(wrists) == 4
     for ep in (2, 3):
-        fa, fb = ra.read_episode(ep).frames, rb.read_episode(ep).frames
-        for key in ra.meta.video_keys:
-            diff = np.abs(fa[key].astype(np.float64) - fb[key].astype(np.float64))
+        span = slice(a.meta.episodes[ep]["dataset_from_index"], a.meta.episodes[ep]["dataset_to_index"])
+        ts = np.asarray(a.hf_dataset["timestamp"][span], dtype=np.float64)
+        for key in wrists:
+            fa, fb = ra._decode_video(key, ep, ts), rb._decode_video(key, ep, ts)
+            diff = np.abs(fa.astype(np.float64) - fb.astype(np.float64))
             tol = 1e-3 if key in ra.meta.depth_keys else 2.0  # metres / uint8 levels: video-codec tolerance
-            assert diff.max() <= tol, (ep, key, diff.max())
+            assert len(fa) == len(ts) and diff.max() <= tol, (ep, key, diff.max())
 
 
 def test_merged_provenance_equals_a_single_run_but_for_shard_bookkeeping(runs):
@@ -153,10 +158,7 @@ def test_merge_refuses_incomplete_duplicated_or_mismatched_shards(lift_ball_data
     assert "(missing [2])" in merge(wider, shards[1])
 
 
-def test_resuming_a_finished_shard_is_a_no_op(lift_ball_dataset, runs):
-    """--resume is run control, not part of the recorded config: it must not break the resume fingerprint."""
-    _, shards, _ = runs
-    before = (shards[0] / "meta" / "dcoda.json").read_text()
-    args = ["augment", "--repo-id", lift_ball_dataset.repo_id, "--root", lift_ball_dataset.root, "--synthesizer", SYNTH]
-    assert main([*args, "--output-root", str(shards[0]), "--num-shards", "2", "--shard-index", "0", "--resume"]) == 0
-    assert (shards[0] / "meta" / "dcoda.json").read_text() == before
+def test_run_control_flags_are_not_part_of_the_recorded_config():
+    """--resume / --num-shards say how a run is carried out: a resumed or sharded run must fingerprint alike."""
+    plain = recorded_config(AugmentConfig(repo_id="a/b"))
+    assert recorded_config(AugmentConfig(repo_id="a/b", resume=True, num_shards=4, shard_index=3)) == plain

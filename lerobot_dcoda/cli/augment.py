@@ -23,3 +23,8 @@ def main(argv: list[str]) -> None:
         f"{stats['infeasible']}; NaN frames skipped {stats['skipped_nonfinite']}; "
         f"contact-rich share {stats['contact_frames'] / max(stats['frames'], 1):.0%}; {sec:.0f} s"
     )
+    if cfg.num_shards > 1:
+        print(
+            f"  shard {cfg.shard_index} of {cfg.num_shards} (twins only); once every shard is done: "
+            f"lerobot-dcoda merge-shards --repo-id {cfg.repo_id} --shards DIR0 DIR1 ... --output-root DIR"
+        )
