@@ -118,8 +118,9 @@ def build_scene() -> mujoco.MjSpec:
             name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size, material="wall", contype=0, conaffinity=0
         )
 
-    # Fixed world lights, no shadows (shadow maps are the single largest render cost on CPU).
-    for i, (pos, diffuse) in enumerate((((0.8, -0.7, 2.2), 0.6), ((0.8, 0.7, 2.2), 0.5), ((-1.2, 0.0, 2.0), 0.45))):
+    # Two fixed world lights, no shadows (shadow maps are the largest render cost on CPU; each extra
+    # light costs ~12% of the frame time on llvmpipe, measured with benchmarks/render_speed.py).
+    for i, (pos, diffuse) in enumerate((((0.9, -0.3, 2.3), 0.75), ((-1.2, 0.4, 2.0), 0.5))):
         world.add_light(
             name=f"light{i}",
             pos=pos,
