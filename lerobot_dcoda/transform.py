@@ -19,13 +19,13 @@ from .configs import AugmentConfig
 
 
 def _fill_nonfinite(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
-    """Copy the nearest earlier finite row over non-finite rows (only so FK/IK can run; never augmented)."""
+    """Copy the nearest earlier valid row over invalid rows (only so FK/IK can run; never augmented)."""
     if not bad.any():
         return x
     out = x.copy()
     good = np.flatnonzero(~bad)
     if not len(good):
-        raise ValueError("every frame of the episode has a NaN/inf state or action; nothing to augment")
+        raise ValueError("every frame of the episode has a NaN/inf or out-of-limit state; nothing to augment")
     for t in np.flatnonzero(bad):
         prev = good[good < t]
         out[t] = x[prev[-1] if len(prev) else good[0]]
@@ -58,6 +58,20 @@ def shard_episodes(episodes: list[int], num_shards: int, shard_index: int) -> li
 def recorded_config(cfg: AugmentConfig) -> dict[str, Any]:
     """The augment config as stored in ``meta/dcoda.json`` (and the resume fingerprint): run-control fields dropped."""
     return {k: v for k, v in asdict(cfg).items() if k not in RUN_CONTROL_FIELDS}
+
+
+def _contact_inputs(ep, fps: float):
+    """Contact-method inputs of an episode, NaN/inf state or action rows patched (their frames stay original)."""
+    from dataclasses import replace
+
+    from .contacts.base import ContactInputs
+
+    inputs = ContactInputs.from_episode(ep, fps=fps)
+    st, ac = np.asarray(inputs.state, np.float64), np.asarray(inputs.action, np.float64)
+    bad = ~(np.isfinite(st).all(axis=1) & np.isfinite(ac).all(axis=1))
+    if not bad.any():
+        return inputs
+    return replace(inputs, state=_fill_nonfinite(st, bad), action=_fill_nonfinite(ac, bad))
 
 
 class DCodaTransform:
@@ -121,7 +135,6 @@ class DCodaTransform:
 
     def run(self):
         from .contacts import get_method
-        from .contacts.base import ContactInputs
         from .dataset.writer import write_augmented
         from .perturb.config import PerturbConfig
         from .robots.kinematics import BimanualKinematics
@@ -156,10 +169,10 @@ class DCodaTransform:
         contact = get_method(c.contact_method)
         # Gripper masks (image methods) are calibrated on the first episodes, then detection streams. The first
         # episodes of the whole selection, also in a shard, so that every shard detects contacts as one run would.
-        calib = [ContactInputs.from_episode(source.read_episode(i), fps=float(source.fps)) for i in selected[:3]]
+        calib = [_contact_inputs(source.read_episode(i), float(source.fps)) for i in selected[:3]]
         contact.fit(calib)
         env = self._sim_env(source) if synth.needs_sim else None
-        state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_nonfinite": 0}
+        state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_invalid": 0}
 
         def augment_episode(ep):
             return self._augment_episode(ep, source, profile, kin, synth, perturb, contact, env, state)
@@ -200,7 +213,6 @@ class DCodaTransform:
 
     # ------------------------------------------------------------- per episode
     def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, stats):
-        from .contacts.base import ContactInputs
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
@@ -210,15 +222,23 @@ class DCodaTransform:
         n = len(ep)
         bad = np.zeros(n, dtype=bool)
         bad[list(ep.nonfinite_frames)] = True
-        state = _fill_nonfinite(np.asarray(ep.state, np.float64), bad)
+        # Joints outside the model's limits (a calibration offset, a wrapped encoder): IK cannot
+        # return there, so such frames are kept original and counted, like NaN frames.
+        raw = np.asarray(ep.state, np.float64)
+        for arm in profile.arms:
+            q = raw[:, arm.state_indices]
+            ak = kin.arms[arm.name]
+            with np.errstate(invalid="ignore"):
+                bad |= np.any((q < ak.lower - 1e-6) | (q > ak.upper + 1e-6), axis=1)
+        state = _fill_nonfinite(raw, bad)
         action = _fill_nonfinite(np.asarray(ep.action, np.float64), bad)
-        flags = contact.detect(ContactInputs.from_episode(ep, fps=float(source.fps))).per_arm
+        flags = contact.detect(_contact_inputs(ep, float(source.fps))).per_arm
         rel = relabel_episode(kin, state, action, flags, perturb, episode_index=ep.episode_index)
         rows = np.flatnonzero(rel.augmented & ~bad)
         stats["frames"] += n
         stats["contact_frames"] += int(rel.contact.sum())
-        stats["infeasible"] += int((rel.selected & ~rel.augmented).sum())
-        stats["skipped_nonfinite"] += int((rel.selected & bad).sum())
+        stats["infeasible"] += int((rel.selected & ~rel.augmented & ~bad).sum())
+        stats["skipped_invalid"] += int((rel.selected & bad).sum())
         stats["augmented"] += len(rows)
 
         frames = ep.copy_frames()

@@ -145,3 +145,31 @@ def test_visualize_writes_pair_sheets_and_coverage(augmented, tmp_path):
     assert names == ["pairs_episode_0000.png", "pairs_episode_0001.png", "state_coverage.png"]
     sheet = cv2.imread(str(tmp_path / "vis" / "pairs_episode_0000.png"))
     assert sheet.shape[1] == 4 * 128 and sheet.shape[0] == 8 * 128  # 4 views per row, up to 8 replaced frames
+
+
+def test_nan_and_out_of_limit_frames_are_kept_original_and_counted(lift_ball_dataset, tmp_path):
+    """A corrupted copy of the source: frame 0 NaN, frame 6 beyond the elbow's ±π limit; both are due for
+    replacement (k = 6) and must stay untouched while the rest of the episode is augmented."""
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    src = tmp_path / "bad_src"
+    shutil.copytree(lift_ball_dataset.root, src)
+    (path,) = sorted((src / "data").rglob("*.parquet"))
+    table = pq.read_table(path).to_pandas()
+    first = table.index[table["episode_index"] == 0][:7]
+    table.at[first[0], "observation.state"] = np.full(14, np.nan, np.float32)
+    bad = np.array(table.at[first[6], "observation.state"], np.float32)
+    bad[2] = 4.0  # elbow range is ±π
+    table.at[first[6], "observation.state"] = bad
+    pq.write_table(__import__("pyarrow").Table.from_pandas(table, preserve_index=False), path)
+    cfg = AugmentConfig(
+        repo_id=lift_ball_dataset.repo_id, root=str(src), output_root=str(tmp_path / "out"),
+        synthesizer="identity", episodes=[0], augmented_only=True,
+    )  # fmt: skip
+    result, stats = DCodaTransform(cfg).run()
+    assert stats["skipped_invalid"] == 2
+    prov = json.loads((Path(result.root) / "meta" / "dcoda.json").read_text())
+    replaced = {r["frame_index"] for r in prov["episodes"][0]["replaced_frames"]}
+    assert 0 not in replaced and 6 not in replaced and 12 in replaced

@@ -69,8 +69,9 @@ def test_contact_rich_shares_one_translation_and_keeps_the_grasp() -> None:
         d0 = np.linalg.norm(ee["left"][0, :3, 3] - ee["right"][0, :3, 3])
         d1 = np.linalg.norm(new["left"][:3, 3] - new["right"][:3, 3])
         assert d1 == pytest.approx(d0, abs=1e-12)
-        np.testing.assert_allclose(inverse(new["left"]) @ new["right"], inverse(ee["left"][0]) @ ee["right"][0],
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            inverse(new["left"]) @ new["right"], inverse(ee["left"][0]) @ ee["right"][0], atol=1e-12
+        )
         # the paper's constraints hold
         mag = np.linalg.norm(p.world_translation)
         assert cfg.min_translation <= mag <= cfg.max_translation

@@ -69,8 +69,9 @@ def test_relabel_episode_replaces_every_kth_state_consistently() -> None:
         assert pos.max() < 1e-5 and rot.max() < 1e-5
         np.testing.assert_array_equal(res.camera_pose[a][~res.augmented], res.source_camera_pose[a][~res.augmented])
     # replaced rows really moved by 1-2 cm
-    moved = np.linalg.norm(res.camera_pose["left"][res.augmented, :3, 3]
-                           - res.source_camera_pose["left"][res.augmented, :3, 3], axis=1)
+    moved = np.linalg.norm(
+        res.camera_pose["left"][res.augmented, :3, 3] - res.source_camera_pose["left"][res.augmented, :3, 3], axis=1
+    )
     assert moved.min() > 0.009 and moved.max() < 0.021
     # reproducible
     again = relabel_episode(k, state, action, contact, cfg)

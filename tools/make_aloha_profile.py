@@ -74,8 +74,14 @@ def measure(model_path: Path) -> RobotProfile:
                     name=f"{side}_wrist",
                     image_key=f"observation.images.cam_{side}_wrist",
                     mount=_round(inverse(flange) @ cam),
-                    intrinsics={"fx": fy, "fy": fy, "cx": IMAGE_HW[1] / 2, "cy": IMAGE_HW[0] / 2,
-                                "width": float(IMAGE_HW[1]), "height": float(IMAGE_HW[0])},
+                    intrinsics={
+                        "fx": fy,
+                        "fy": fy,
+                        "cx": IMAGE_HW[1] / 2,
+                        "cy": IMAGE_HW[0] / 2,
+                        "width": float(IMAGE_HW[1]),
+                        "height": float(IMAGE_HW[0]),
+                    },
                 ),
             )
         )
