@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
-# record -> augment -> train ACT -> eval, on a small CPU-sized config (about 15-20 minutes on 2 cores).
+# record -> augment -> train ACT -> eval, on a small CPU-sized config.
 #   bash examples/end_to_end.sh [task] [workdir]
+#   STEPS=20 EVAL_EPISODES=2 bash examples/end_to_end.sh   # a quick smoke run of the whole flow
+# With the defaults (1500 ACT steps at 128 px) training dominates: ~0.5 s/step on 2 idle cores.
 # The learned D-CODA model (train-model) is not bundled yet: this uses the training-free `warp` synthesizer.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 TASK=${1:-coordinated_lift_ball}
 WORK=${2:-outputs/example_$TASK}
+STEPS=${STEPS:-1500}
+EVAL_EPISODES=${EVAL_EPISODES:-10}
 export HF_HUB_OFFLINE=1
 BIN=.venv/bin
 
@@ -22,8 +26,8 @@ rm -rf "$WORK/train"
 $BIN/lerobot-train --config_path=policies/act_dcoda_chunk15.yaml \
   --dataset.repo_id="local/${TASK}_dcoda" --dataset.root="$WORK/augmented" \
   --policy.device=cpu --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_decoder_layers=1 \
-  --batch_size=8 --steps=1500 --save_freq=1500 --num_workers=0 --output_dir="$WORK/train"
+  --batch_size=8 --steps="$STEPS" --save_freq="$STEPS" --num_workers=0 --output_dir="$WORK/train"
 
 # 4. Success rate in the simulator, seeds disjoint from the demonstrations.
 $BIN/lerobot-dcoda eval --policy-path "$WORK/train/checkpoints/last/pretrained_model" --task "$TASK" \
-  --n-episodes 10 --output-dir "$WORK/eval"
+  --n-episodes "$EVAL_EPISODES" --output-dir "$WORK/eval"
