@@ -177,6 +177,11 @@ class BimanualUR5eEnv(gym.Env):
                     touch[a] = True
         return touch
 
+    def place_free_body(self, joint: str, pos, yaw: float = 0.0) -> None:
+        """Put a free-jointed object at ``pos`` (world) turned by ``yaw`` about z: every task's reset does this."""
+        adr = self.model.jnt_qposadr[self.model.joint(joint).id]
+        self.data.qpos[adr : adr + 7] = [*pos, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+
     def sim_state(self) -> np.ndarray:
         """Full physics state (time, qpos, qvel, act, mocap): enough to re-render this frame."""
         spec = _SIM_STATE

@@ -40,8 +40,7 @@ class CoordinatedLiftBall(Task):
 
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
         xy = rng.uniform(self.spawn_low, self.spawn_high)
-        adr = env.model.jnt_qposadr[env.model.joint("ball_joint").id]
-        env.data.qpos[adr : adr + 7] = [xy[0], xy[1], RADIUS, 1, 0, 0, 0]
+        env.place_free_body("ball_joint", (xy[0], xy[1], RADIUS))
 
     def ball_pos(self, env: BimanualUR5eEnv) -> np.ndarray:
         return env.data.body("ball").xpos.copy()

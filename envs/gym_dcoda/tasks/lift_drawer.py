@@ -87,8 +87,7 @@ class LiftDrawer(Task):
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
         xy = rng.uniform(self.spawn_low, self.spawn_high)
         yaw = rng.uniform(-MAX_YAW, MAX_YAW)
-        adr = env.model.jnt_qposadr[env.model.joint("drawer_joint").id]
-        env.data.qpos[adr : adr + 7] = [xy[0], xy[1], HALF_SIZE[2], np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        env.place_free_body("drawer_joint", (xy[0], xy[1], HALF_SIZE[2]), yaw)
 
     def drawer_pose(self, env: BimanualUR5eEnv) -> tuple[np.ndarray, float]:
         body = env.data.body("drawer")

@@ -100,11 +100,8 @@ class CoordinatedLiftTray(Task):
 
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
         xy = rng.uniform(self.spawn_low, self.spawn_high)
-        m, d = env.model, env.data
-        t = m.jnt_qposadr[m.joint("tray_joint").id]
-        i = m.jnt_qposadr[m.joint("tray_item_joint").id]
-        d.qpos[t : t + 7] = [xy[0], xy[1], 0.0, 1, 0, 0, 0]
-        d.qpos[i : i + 7] = [xy[0], xy[1], 2 * PLATE_HALF[2] + ITEM_HALF, 1, 0, 0, 0]
+        env.place_free_body("tray_joint", (xy[0], xy[1], 0.0))
+        env.place_free_body("tray_item_joint", (xy[0], xy[1], 2 * PLATE_HALF[2] + ITEM_HALF))
 
     def tray_pose(self, env: BimanualUR5eEnv) -> tuple[np.ndarray, np.ndarray]:
         b = env.data.body("tray")

@@ -58,8 +58,7 @@ class CoordinatedPushBox(Task):
         ty = np.clip(xy[1] + rng.uniform(-self.target_dy, self.target_dy), self.box_low[1], self.box_high[1])
         tx = rng.uniform(*self.target_x)
         m, d = env.model, env.data
-        adr = m.jnt_qposadr[m.joint("push_box_joint").id]
-        d.qpos[adr : adr + 7] = [xy[0], xy[1], BOX_HALF[2], np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        env.place_free_body("push_box_joint", (xy[0], xy[1], BOX_HALF[2]), yaw)
         d.mocap_pos[m.body("push_target").mocapid[0]] = (tx, ty, 0.0005)
 
     def box_pose(self, env: BimanualUR5eEnv) -> tuple[np.ndarray, np.ndarray]:

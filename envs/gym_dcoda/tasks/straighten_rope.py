@@ -195,8 +195,7 @@ class BimanualStraightenRope(Task):
     def reset_objects(self, env: BimanualUR5eEnv, rng: np.random.Generator) -> None:
         heading, start, h0, tgt = self.sample_layout(rng)
         m, d = env.model, env.data
-        adr = m.jnt_qposadr[m.joint("rope_joint").id]
-        d.qpos[adr : adr + 7] = [start[0], start[1], RADIUS, np.cos(h0 / 2), 0, 0, np.sin(h0 / 2)]
+        env.place_free_body("rope_joint", (start[0], start[1], RADIUS), h0)
         for i in range(1, N_LINKS):
             d.qpos[m.jnt_qposadr[m.joint(f"rope_yaw_{i}").id]] = heading[i] - heading[i - 1]
             d.qpos[m.jnt_qposadr[m.joint(f"rope_pitch_{i}").id]] = 0.0
