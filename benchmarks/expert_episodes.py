@@ -26,7 +26,7 @@ def record(task: str, episodes: int, seed: int = 0, successful_only: bool = True
         for _ in range(env.task.max_episode_steps):
             rec["state"].append(env.joint_state())
             rec["qpos"].append(np.concatenate([env.data.qpos[env.arm_qpos_adr[a]] for a in ARMS]))
-            touch = env.gripper_object_contact()
+            touch = env.step_contact()
             rec["contact"].append([touch[a] for a in ARMS])
             rec["camera"].append([env.camera_pose(f"{a}_wrist") for a in ARMS])
             rec["ee"].append([env.site_pose(env.pinch_site[a]) for a in ARMS])

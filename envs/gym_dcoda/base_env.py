@@ -103,6 +103,12 @@ class BimanualUR5eEnv(gym.Env):
         self.cam_id = {c: m.camera(_MJ_CAMERA[c]).id for c in CAMERAS}
         self._gripper_bodies = {a: self._subtree_bodies(m.body(f"{a}/gripper_base_mount").id) for a in rig.ARMS}
         self._object_bodies = {m.body(b).id for b in task.object_bodies}
+        self._object_ids = np.array(sorted(self._object_bodies), dtype=int)
+        self._body_role = np.zeros(m.nbody, dtype=np.int8)
+        self._body_role[self._object_ids] = 1
+        for role, arm in ((2, "left"), (3, "right")):
+            self._body_role[sorted(self._gripper_bodies[arm])] = role
+        self._step_contact = {a: False for a in rig.ARMS}
 
         lo = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 0], 0.0] for a in rig.ARMS])
         hi = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 1], 1.0] for a in rig.ARMS])
@@ -166,16 +172,30 @@ class BimanualUR5eEnv(gym.Env):
         return pose
 
     def gripper_object_contact(self) -> dict[str, bool]:
-        """Ground truth for the contact decomposition: does each gripper touch a task object?"""
-        touch = {a: False for a in rig.ARMS}
-        m, d = self.model, self.data
-        for c in d.contact[: d.ncon]:
-            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-            for a in rig.ARMS:
-                g = self._gripper_bodies[a]
-                if (b1 in g and b2 in self._object_bodies) or (b2 in g and b1 in self._object_bodies):
-                    touch[a] = True
-        return touch
+        """Does each gripper touch a task object *now* (the current MuJoCo contacts)?"""
+        left, right = self._contact_now()
+        return {"left": left, "right": right}
+
+    def _contact_now(self) -> tuple[bool, bool]:
+        # Hot path (once per physics substep): a per-body role table instead of set lookups.
+        d = self.data
+        n = d.ncon
+        if n == 0 or not len(self._object_ids):
+            return False, False
+        r1 = self._body_role[self.model.geom_bodyid[d.contact.geom1[:n]]]
+        r2 = self._body_role[self.model.geom_bodyid[d.contact.geom2[:n]]]
+        pair = r1 * r2  # object = 1, left gripper = 2, right gripper = 3: 2 / 3 only for gripper-object
+        return bool(np.any(pair == 2)), bool(np.any(pair == 3))
+
+    def step_contact(self) -> dict[str, bool]:
+        """Ground truth for the contact decomposition: did each gripper touch a task object at any physics
+        substep of the control step that led to the current frame?
+
+        Why not the instantaneous contact: a gripper pushing a box makes and breaks contact between the
+        50 substeps of a 10 Hz step, so the instant after the step flickers while the *state* is
+        contact-rich throughout (benchmarks/contacts.py measured the flicker on the pushing tasks).
+        """
+        return dict(self._step_contact)
 
     def place_free_body(self, joint: str, pos, yaw: float = 0.0) -> None:
         """Put a free-jointed object at ``pos`` (world) turned by ``yaw`` about z: every task's reset does this."""
@@ -262,6 +282,7 @@ class BimanualUR5eEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
         mujoco.mj_step(self.model, self.data, nstep=50)  # let objects settle before the first frame
         mujoco.mj_forward(self.model, self.data)
+        self._step_contact = self.gripper_object_contact()
         self._steps = 0
         return self._obs(), self._info()
 
@@ -272,16 +293,22 @@ class BimanualUR5eEnv(gym.Env):
         action = np.clip(action, self.action_space.low, self.action_space.high)
         self._apply(action)
         self._last_action = action.astype(np.float32)
-        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+        left = right = False
+        for _ in range(self.n_substeps):
+            mujoco.mj_step(self.model, self.data)
+            l_now, r_now = self._contact_now()
+            left, right = left or l_now, right or r_now
         # mj_step leaves poses/contacts from *before* its last integration: recompute them so
         # images, camera poses, contacts and qpos all describe the same instant.
         mujoco.mj_forward(self.model, self.data)
+        l_now, r_now = self._contact_now()
+        self._step_contact = {"left": left or l_now, "right": right or r_now}
         self._steps += 1
         success = bool(self.task.is_success(self))
         return self._obs(), float(success), success, False, self._info(success)
 
     def _info(self, success: bool = False) -> dict[str, Any]:
-        return {"is_success": success, "contact": self.gripper_object_contact()}
+        return {"is_success": success, "contact": self.step_contact()}
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -5,7 +5,8 @@ Two groups, kept apart on purpose:
 * what a real bimanual dataset has: ``observation.images.{left_wrist,right_wrist,front}``,
   optional wrist depth maps (LeRobot's native depth features, ``info.is_depth_map``),
   ``observation.state`` and ``action`` (14 joint values, flat ``left_*`` / ``right_*`` names);
-* ``sim.*``: ground truth only a simulator knows (per-arm gripper-object contact, the
+* ``sim.*``: ground truth only a simulator knows (per-arm gripper-object contact at any physics
+  substep of the control step that led to the frame, the
   wrist cameras' world poses, the full physics state). Policies ignore these keys
   (LeRobot only feeds ``observation.*`` and ``action`` to a policy); the D-CODA benchmarks
   use them to score contact detection and to re-render a frame from a perturbed camera.
@@ -66,7 +67,7 @@ def frame_from_env(env, obs: dict, action: np.ndarray, task: str, depth: bool, s
     frame["action"] = np.asarray(action, np.float32)
     frame["task"] = task
     if sim_truth:
-        touch = env.gripper_object_contact()
+        touch = env.step_contact()
         frame["sim.contact"] = np.array([touch["left"], touch["right"]], np.float32)
         for cam in WRISTS:
             frame[f"sim.camera_pose.{cam}"] = env.camera_pose(cam).astype(np.float32).ravel()
