@@ -4,7 +4,7 @@ how often each constraint binds, and the contactless rotation presets' IK feasib
     python benchmarks/perturbations.py [--episodes 10] [--out benchmarks/results/perturbations.json]
 
 Contact-rich states are the frames of scripted expert episodes where either gripper touches the task
-object (the simulator's ground truth, ``env.gripper_object_contact()``).
+object during the control step (the simulator's ground truth, ``env.step_contact()``).
 """
 
 from __future__ import annotations
