@@ -172,10 +172,17 @@ class DCodaTransform:
         calib = [_contact_inputs(source.read_episode(i), float(source.fps)) for i in selected[:3]]
         contact.fit(calib)
         env = self._sim_env(source) if synth.needs_sim else None
+        # warp keeps the gripper fixed: its fixed-mount masks come from the same calibration episodes, once.
+        mount_masks = None
+        if source.layout.has_depth and env is None:
+            from .contacts.masks import estimate_masks
+            from .synthesis.masks import MOUNT_MASK_PARAMS
+
+            mount_masks = estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
         state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_invalid": 0}
 
         def augment_episode(ep):
-            return self._augment_episode(ep, source, profile, kin, synth, perturb, contact, env, state)
+            return self._augment_episode(ep, source, profile, kin, synth, perturb, contact, env, mount_masks, state)
 
         result = write_augmented(
             source,
@@ -212,11 +219,10 @@ class DCodaTransform:
         return gym_dcoda.make_env(task, wrist_size=h, front_size=h, depth=True)
 
     # ------------------------------------------------------------- per episode
-    def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, stats):
+    def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, mount_masks, stats):
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
-        from .synthesis.masks import episode_gripper_masks
 
         layout = source.layout
         n = len(ep)
@@ -249,9 +255,12 @@ class DCodaTransform:
             depth = {"left": ep.left_depth, "right": ep.right_depth} if layout.has_depth else None
             intr = {a.name: a.wrist_camera.intrinsics for a in profile.arms}
             masks = None
-            if depth is not None and env is None:
-                grip = {a.name: state[:, a.gripper_state_index] for a in profile.arms}
-                masks = {k: v[rows] for k, v in episode_gripper_masks(depth, grip).items()}
+            if mount_masks is not None:
+                opening = {
+                    a.name: None if a.gripper_state_index is None else state[rows, a.gripper_state_index]
+                    for a in profile.arms
+                }
+                masks = {a: mount_masks.for_frames(a, opening[a], len(rows)) for a in arms}
             batch = SynthesisBatch(
                 images={a: rgb[a][rows] for a in arms},
                 perturbations={a: rel.camera_perturbation[a][rows] for a in arms},

@@ -17,14 +17,13 @@ mask filling." Per frame and arm, as in the reference description (FACTS.md §2)
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from .base import ARMS, ContactInputs, ContactMethod, ContactResult, register_method
-from .masks import GripperMasks, estimate_masks
+from .base import ARMS, ContactInputs, ContactResult, register_method
+from .masks import GripperMasks, MaskedContactMethod
 from .temporal import debounce
 
 
@@ -62,7 +61,7 @@ def zscore_keep(values: np.ndarray, z_max: float) -> np.ndarray:
 
 @register_method("depth")
 @dataclass
-class DepthContacts(ContactMethod):
+class DepthContacts(MaskedContactMethod):
     """Paper's depth method (see the module docstring); masks from :func:`estimate_masks` unless given."""
 
     z_max: float = 2.2
@@ -78,13 +77,6 @@ class DepthContacts(ContactMethod):
     mask_params: dict = field(default_factory=dict)
 
     needs = frozenset({"state", "depth"})
-
-    def fit(self, episodes: Sequence[ContactInputs]) -> DepthContacts:
-        if self.masks is None:
-            for ep in episodes:
-                self.check(ep)
-            self.masks = estimate_masks(episodes, source="depth", **self.mask_params)
-        return self
 
     def region_score(self, depth: np.ndarray, mask: np.ndarray, region: np.ndarray) -> np.ndarray:
         """Fraction of the image inside ``region`` nearer than the fingertips, for a stack ``(T, H, W)``."""
@@ -127,7 +119,7 @@ class DepthContacts(ContactMethod):
 
 @register_method("depth_boundary")
 @dataclass
-class DepthBoundaryContacts(ContactMethod):
+class DepthBoundaryContacts(MaskedContactMethod):
     """Contact where the scene meets the gripper at the gripper's own depth (a variant of the paper's test).
 
     The paper's test asks whether something is *between* the fingers and nearer than the fingertips,
@@ -157,13 +149,6 @@ class DepthBoundaryContacts(ContactMethod):
     mask_params: dict = field(default_factory=lambda: {"min_stable": 0.7})
 
     needs = frozenset({"state", "depth"})
-
-    def fit(self, episodes: Sequence[ContactInputs]) -> DepthBoundaryContacts:
-        if self.masks is None:
-            for ep in episodes:
-                self.check(ep)
-            self.masks = estimate_masks(episodes, source="depth", **self.mask_params)
-        return self
 
     def boundary_pixels(self, depth: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """``bool (T, H, W)``: ring pixels around ``mask`` continuing the gripper's depth."""
@@ -202,7 +187,7 @@ class DepthBoundaryContacts(ContactMethod):
 
 @register_method("comotion")
 @dataclass
-class CoMotionContacts(ContactMethod):
+class CoMotionContacts(MaskedContactMethod):
     """Contact as an object that moves rigidly with the gripper: static next to it while the arm moves.
 
     A pushed or carried object keeps its place in the wrist view (the camera moves with the
@@ -225,13 +210,6 @@ class CoMotionContacts(ContactMethod):
     mask_params: dict = field(default_factory=lambda: {"min_stable": 0.7})
 
     needs = frozenset({"state", "depth"})
-
-    def fit(self, episodes: Sequence[ContactInputs]) -> CoMotionContacts:
-        if self.masks is None:
-            for ep in episodes:
-                self.check(ep)
-            self.masks = estimate_masks(episodes, source="depth", **self.mask_params)
-        return self
 
     def detect(self, episode: ContactInputs) -> ContactResult:
         self.check(episode)

@@ -22,11 +22,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, ClassVar, Self
 
 import cv2
 import numpy as np
 
-from .base import ARMS, ContactInputError, ContactInputs
+from .base import ARMS, ContactInputError, ContactInputs, ContactMethod
 
 # Gripper-opening bins (0 = open, 1 = closed): open, closing, closed.
 DEFAULT_BIN_EDGES: tuple[float, ...] = (0.0, 0.3, 0.7, 1.0)
@@ -152,3 +153,23 @@ def estimate_masks(
             masks[b] = masks[nearest]
         out[arm] = masks
     return GripperMasks(edges, out, source, counts)
+
+
+class MaskedContactMethod(ContactMethod):
+    """A method that looks at pixels next to the gripper: calibrates the fixed-mount masks once per dataset.
+
+    Subclasses are dataclasses with fields ``masks: GripperMasks | None`` (given masks skip the
+    calibration) and ``mask_params: dict`` (keywords of :func:`estimate_masks`), and say which images the
+    masks come from in ``mask_source``.
+    """
+
+    mask_source: ClassVar[str] = "depth"
+    masks: GripperMasks | None
+    mask_params: dict[str, Any]
+
+    def fit(self, episodes: Sequence[ContactInputs]) -> Self:
+        if self.masks is None:
+            for ep in episodes:
+                self.check(ep)
+            self.masks = estimate_masks(episodes, source=self.mask_source, **self.mask_params)
+        return self

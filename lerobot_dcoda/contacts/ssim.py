@@ -11,14 +11,13 @@ contact-rich. The mask comes from the images' colour stability (:func:`estimate_
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from .base import ARMS, ContactInputs, ContactMethod, ContactResult, register_method
-from .masks import GripperMasks, estimate_masks
+from .base import ARMS, ContactInputs, ContactResult, register_method
+from .masks import GripperMasks, MaskedContactMethod
 from .temporal import debounce
 
 _C1 = (0.01 * 255) ** 2
@@ -59,7 +58,7 @@ def masked_ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray, erode_px: int = 
 
 @register_method("ssim")
 @dataclass
-class SSIMContacts(ContactMethod):
+class SSIMContacts(MaskedContactMethod):
     """Paper's SSIM method for RGB-only data (see the module docstring)."""
 
     threshold: float = 0.995
@@ -69,13 +68,7 @@ class SSIMContacts(ContactMethod):
     mask_params: dict = field(default_factory=dict)
 
     needs = frozenset({"state", "rgb"})
-
-    def fit(self, episodes: Sequence[ContactInputs]) -> SSIMContacts:
-        if self.masks is None:
-            for ep in episodes:
-                self.check(ep)
-            self.masks = estimate_masks(episodes, source="rgb", **self.mask_params)
-        return self
+    mask_source = "rgb"
 
     def detect(self, episode: ContactInputs) -> ContactResult:
         self.check(episode)

@@ -98,6 +98,10 @@ def segmentation_gripper_masks(
     return {arm: np.stack(v) for arm, v in out.items()}
 
 
+# Mount-mask settings for the synthesizers (looser than ``estimate_masks``' own, see episode_gripper_masks).
+MOUNT_MASK_PARAMS: dict[str, float] = {"tol_m": 0.006, "min_stable": 0.7}
+
+
 def episode_gripper_masks(
     depth: dict[str, np.ndarray], opening: dict[str, np.ndarray] | None = None, **kwargs: Any
 ) -> dict[str, np.ndarray]:
@@ -111,7 +115,7 @@ def episode_gripper_masks(
     on recorded, video-coded lift-ball episodes against the simulator's segmentation: median IoU 0.995
     versus 0.76 with 3 mm / 90 % (the coded depth jitters by a few mm on the fingers).
     """
-    kwargs = {"tol_m": 0.006, "min_stable": 0.7, **kwargs}
+    kwargs = {**MOUNT_MASK_PARAMS, **kwargs}
     from ..contacts.base import ContactInputs
     from ..contacts.masks import estimate_masks
 
