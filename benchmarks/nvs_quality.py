@@ -20,7 +20,10 @@ gripper masks given (``sim_masks``: rendering them from the simulator's segmenta
 Variants: ``warp`` (static scene, the arm's gripper and, for contact-rich rows, the grasped object held
 fixed, simulator masks), ``warp_forward`` (same, colour splatting instead of backward sampling),
 ``warp_motion`` (also moves the other arm and the grasped object by their known kinematic motion),
-``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset).
+``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset),
+``dcoda`` / ``dmd`` (the learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones; they get
+what ``augment`` gives them: RGB-D frames and fixed-mount gripper masks). ``autoencoder_psnr``: the wrist
+autoencoder's reconstruction of the held-out source frames (the latent space's ceiling).
 
     .venv/bin/python benchmarks/nvs_quality.py     # 3 tasks x 3 episodes: ~4 min on 2 CPU cores, recording included
     .venv/bin/python benchmarks/nvs_quality.py --episodes 5 --tasks coordinated_lift_ball coordinated_push_box
@@ -51,6 +54,10 @@ VARIANTS = {
     "warp_motion": ("warp", {"sim_scene_motion": True}),  # + the other arm's / grasped object's known motion
     "warp_mountmask": ("warp", {}),  # gripper mask from the fixed wrist mount (stable depth), as for real data
 }
+# The learned models see what `augment` gives them on a real dataset: RGB-D frames and fixed-mount masks.
+LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
+MOUNT_MASK_VARIANTS = {"warp_mountmask", *LEARNED}
+EVALS: dict[str, int] = {}
 
 
 def ensure_dataset(task: str, root: Path, episodes: int, seed: int) -> Path:
@@ -85,9 +92,12 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     intr = {a: prof.arm(a).wrist_camera.intrinsics for a in arms}
     eps = [src.read_episode(e) for e in src.episode_indices[:max_episodes]]
     synths = {name: make_synthesizer(kind, **kw) for name, (kind, kw) in VARIANTS.items()}
+    for name, syn in synths.items():
+        EVALS[name] = int(getattr(syn, "evals_per_pair", 0))
     oracle = make_synthesizer("oracle")
     out: dict = {"episodes": len(eps), "by_range": {}}
     mount_iou: list[float] = []
+    ae_psnr: list[float] = []
     ceiling: list[float] = []
     for rname in ranges:
         cfg = PerturbConfig(rotation_bound=RANGES[rname])
@@ -123,6 +133,13 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
             opening = {a: state[:, prof.arm(a).gripper_state_index] for a in arms}
             mount = episode_gripper_masks(depth_all, opening)
             mount_rows = {a: mount[a][rows] for a in arms}
+            if rname == ranges[0] and "dcoda" in synths:  # the latent space's own ceiling (issue: >= 30 dB)
+                import torch
+
+                ae = synths["dcoda"].model.autoencoder
+                for a in arms:
+                    recon = ae.decode_images(ae.encode_images(torch.from_numpy(images[a]))).numpy()
+                    ae_psnr.extend(psnr(recon[i], images[a][i]) for i in range(len(rows)))
             if rname == ranges[0]:
                 mount_iou += [mask_iou(mount_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
                 clean = oracle(
@@ -143,8 +160,8 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
                     dict(pert),
                     dict(intr),
                     depth=dict(depth),
-                    gripper_masks=dict(mount_rows) if name == "warp_mountmask" else dict(fixed),
-                    sim=ctx if name != "warp_mountmask" else None,
+                    gripper_masks=dict(mount_rows) if name in MOUNT_MASK_VARIANTS else dict(fixed),
+                    sim=ctx if name not in MOUNT_MASK_VARIANTS else None,
                 )
                 t0 = time.perf_counter()
                 res = syn(batch)
@@ -179,6 +196,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
             "ms_per_pair": {v: round(1000 * float(np.median(s)), 2) for v, s in secs.items() if s},
         }
     out["ceiling_psnr_dataset_vs_clean_render"] = round(float(np.median(ceiling)), 3) if ceiling else None
+    out["autoencoder_psnr"] = round(float(np.median(ae_psnr)), 3) if ae_psnr else None
     out["mount_mask_iou_vs_segmentation"] = round(float(np.median(mount_iou)), 4) if mount_iou else None
     env.close()
     return out
@@ -207,7 +225,12 @@ def main() -> None:
     ap.add_argument("--data-dir", default="/tmp/nvs_eval")
     ap.add_argument("--ranges", nargs="+", default=list(RANGES), choices=list(RANGES))
     ap.add_argument("--grid", default="/tmp/nvs_eval/nvs_grid.png", help="PNG grid path ('' to skip)")
+    ap.add_argument("--dcoda-model", default=LEARNED["dcoda"], help="dcoda model ('bundled' or a directory; '' skips)")
+    ap.add_argument("--dmd-model", default=LEARNED["dmd"], help="dmd model ('bundled:dmd' or a directory; '' skips)")
     args = ap.parse_args()
+    for name, model in (("dcoda", args.dcoda_model), ("dmd", args.dmd_model)):
+        if model:
+            VARIANTS[name] = (name, {"model": model})
 
     per_task = {}
     for task in args.tasks:
@@ -266,7 +289,9 @@ def main() -> None:
                 for rng in args.ranges
             },
             "sec_per_pair": {k: round(v, 5) for k, v in sec.items()},
-            "evals_per_pair": {v: 0 for v in [*variants, "oracle"]},
+            "evals_per_pair": {**{v: EVALS.get(v, 0) for v in variants}, "oracle": 0},
+            "models": {v: VARIANTS[v][1].get("model") for v in variants if v in LEARNED},
+            "autoencoder_psnr": {t: per_task[t]["autoencoder_psnr"] for t in per_task},
             "per_task": per_task,
             "config": {"episodes": args.episodes, "seed": args.seed, "ranges": {r: RANGES[r] for r in args.ranges}},
         },

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass
@@ -129,3 +129,66 @@ class VisualizeConfig:
     root: str | None = None
     output_dir: str = "outputs/visualize"
     max_episodes: int = 3
+
+
+@dataclass
+class TrainModelConfig:
+    """``lerobot-dcoda train-model``: train (or fine-tune) the synthesis model on bimanual LeRobot datasets.
+
+    Defaults are the bundled model's recipe (``lerobot_dcoda/models/bundled/README.md``).
+    """
+
+    # Training data: one dataset (--repo-id, --root) or several (--repo-ids A B --roots DIR_A DIR_B), multi-task.
+    repo_id: str | None = None
+    root: str | None = None
+    repo_ids: list[str] | None = None
+    roots: list[str] | None = None
+    output_dir: str = "outputs/dcoda_model"
+    # "dcoda": one joint network for both arms; "dmd": one independent network per arm (the paper's baseline).
+    variant: str = "dcoda"
+    # Start from a trained model ("bundled" or a model directory) and fine-tune it on this data.
+    init: str | None = None
+    # Use this model directory's autoencoder as is (frozen) instead of training one.
+    autoencoder: str | None = None
+    robot_profile: str | None = None
+    # Episodes held out per dataset for the validation PSNR / sample grids.
+    holdout_episodes: int = 1
+    autoencoder_steps: int = 4000
+    autoencoder_batch_size: int = 32
+    autoencoder_crop: int = 64
+    autoencoder_lr: float = 1e-3
+    kl_weight: float = 1e-6
+    latent_channels: int = 16
+    autoencoder_channels: list[int] = field(default_factory=lambda: [32, 64, 128])
+    denoiser_steps: int = 4000
+    denoiser_channels: list[int] = field(default_factory=lambda: [80, 160])
+    batch_size: int = 16
+    lr: float = 4e-4
+    ema_decay: float = 0.995
+    # Training pairs: target frame t+δ for source t, |δ| in [delta_min, delta_max] steps, pairs_per_frame per frame.
+    delta_min: int = 5
+    delta_max: int = 15
+    pairs_per_frame: int = 2
+    # Share of pairs trained without their depth warp (base = source latent, zero mask): RGB-only datasets.
+    depth_dropout: float = 0.15
+    num_inference_steps: int = 10
+    # Encoded training pairs are cached here (default: <output_dir>/cache); share it between runs on one autoencoder.
+    cache_dir: str | None = None
+    save_every: int = 500
+    log_every: int = 50
+    seed: int = 0
+    # 0: torch's default thread count.
+    num_threads: int = 0
+    device: str = "auto"
+    progress: bool = True
+    resume: bool = False
+    overwrite: bool = False
+
+    def datasets(self) -> list[tuple[str, str | None]]:
+        ids = list(self.repo_ids or []) + ([self.repo_id] if self.repo_id else [])
+        roots = list(self.roots or []) + ([self.root] if self.repo_id else [])
+        if self.roots and len(self.roots) != len(self.repo_ids or []):
+            raise ValueError(f"--roots has {len(self.roots)} entries for {len(self.repo_ids or [])} --repo-ids")
+        if not self.roots:
+            roots = [None] * len(self.repo_ids or []) + ([self.root] if self.repo_id else [])
+        return list(zip(ids, roots, strict=True))

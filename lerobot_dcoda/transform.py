@@ -158,7 +158,12 @@ class DCodaTransform:
             source = self._open(episodes=block)
         profile = profile_for_robot_type(source.robot_type, override=c.robot_profile)
         kin = BimanualKinematics(profile)
-        synth = make_synthesizer(c.synthesizer)
+        from .synthesis.base import LEARNED
+
+        synth = make_synthesizer(c.synthesizer, **({"model": c.model} if c.synthesizer in LEARNED else {}))
+        if hasattr(synth, "check_dataset"):  # a learned model: refuse data it was not trained for, before any work
+            shape = source.features[source.layout.left_wrist_key]["shape"]
+            synth.check_dataset((int(shape[0]), int(shape[1])), [a.name for a in profile.arms], source.robot_type)
         if synth.needs_depth and not source.layout.has_depth:
             raise ValueError(
                 f"synthesizer {c.synthesizer!r} needs wrist depth, but {c.repo_id} has none; "
@@ -195,7 +200,7 @@ class DCodaTransform:
                 "profile": profile.name,
                 **({"shard": shard} if shard else {}),  # shard bookkeeping; merge-shards checks and drops it
             },
-            model={"id": c.synthesizer if synth.evals_per_pair == 0 else c.model, "synthesizer": c.synthesizer},
+            model=self._model_provenance(synth),
             augmented_only=c.augmented_only or self.sharded,  # a shard holds twins only; merge adds the originals
             resume=c.resume,
             overwrite=c.overwrite,
@@ -205,6 +210,25 @@ class DCodaTransform:
 
             push_dataset(self.output_root(), self.output_repo_id(), private=c.private)
         return result, state
+
+    def _model_provenance(self, synth) -> dict[str, Any]:
+        """Which model made the images: id, resolved path and content hash (training-free methods: their name)."""
+        c = self.cfg
+        model = getattr(synth, "model", None)
+        if model is None:
+            return {"id": c.synthesizer, "synthesizer": c.synthesizer}
+        from .models.pipeline import directory_hash
+
+        path = Path(model.path)
+        return {
+            "id": c.model,
+            "synthesizer": c.synthesizer,
+            "path": str(path),
+            "sha256": directory_hash(path),
+            "variant": model.info.variant,
+            "evals_per_pair": synth.evals_per_pair,
+            "trained_on": [s.get("repo_id") for s in model.info.training.get("sources", [])],
+        }
 
     def _sim_env(self, source):
         import json

@@ -18,8 +18,14 @@ def _bool_fields(cls: type) -> set[str]:
     return {f.name for f in dataclasses.fields(cls) if hints.get(f.name) is bool}
 
 
+def _list_fields(cls: type) -> set[str]:
+    hints = typing.get_type_hints(cls)
+    return {f.name for f in dataclasses.fields(cls) if "list" in str(hints.get(f.name, "")).lower()}
+
+
 def normalize_args(cls: type, argv: list[str]) -> list[str]:
     bools = _bool_fields(cls)
+    lists = _list_fields(cls)
     out: list[str] = []
     i = 0
     while i < len(argv):
@@ -28,7 +34,14 @@ def normalize_args(cls: type, argv: list[str]) -> list[str]:
             name, eq, value = arg[2:].partition("=")
             name = name.replace("-", "_")
             nxt = argv[i + 1] if i + 1 < len(argv) else None
-            if not eq and name in bools and (nxt is None or nxt.startswith("--")):
+            if not eq and name in lists and nxt is not None and not nxt.startswith("--") and not nxt.startswith("["):
+                # shell-style lists (`--repo-ids A B C`) -> draccus' `--repo_ids=[A,B,C]`
+                values = []
+                while i + 1 < len(argv) and not argv[i + 1].startswith("--"):
+                    values.append(argv[i + 1])
+                    i += 1
+                out.append(f"--{name}=[{','.join(values)}]")
+            elif not eq and name in bools and (nxt is None or nxt.startswith("--")):
                 out.append(f"--{name}=true")
             elif not eq and name.startswith("no_") and name[3:] in bools:
                 out.append(f"--{name[3:]}=false")

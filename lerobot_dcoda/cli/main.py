@@ -10,6 +10,10 @@ VERBS = {
     "record": ("lerobot_dcoda.cli.record", "record scripted-expert demos from the simulator as a LeRobotDataset"),
     "info": ("lerobot_dcoda.cli.info", "describe a dataset, or list the simulator's tasks"),
     "augment": ("lerobot_dcoda.cli.augment", "the D-CODA transform: augmented LeRobotDataset from a bimanual one"),
+    "train-model": (
+        "lerobot_dcoda.cli.train_model",
+        "train / fine-tune the synthesis model (dcoda, dmd) on LeRobot datasets",
+    ),
     "merge-shards": ("lerobot_dcoda.cli.merge_shards", "one dataset from the shards of `augment --num-shards`"),
     "train": ("lerobot_dcoda.cli.train", "augment (cached) then lerobot-train; takes every lerobot-train option"),
     "visualize": ("lerobot_dcoda.cli.visualize", "PNG sheets of original vs augmented wrist pairs, state coverage"),

@@ -335,13 +335,25 @@ def register_synthesizer(name: str, config_class: type[SynthesizerConfig]):
     return wrap
 
 
+LEARNED = ("dcoda", "dmd")
+
+
+def _load_learned() -> None:
+    """Register ``dcoda`` / ``dmd`` on first use: their module imports torch and diffusers."""
+    if not all(n in _SYNTHESIZERS for n in LEARNED):
+        from . import learned  # noqa: F401
+
+
 def available_synthesizers() -> list[str]:
-    """Names of the registered synthesizers (the learned ones appear once their module is imported)."""
+    """Names of the registered synthesizers, the learned ones included."""
+    _load_learned()
     return sorted(_SYNTHESIZERS)
 
 
 def make_synthesizer(spec: str | SynthesizerConfig, **overrides: Any) -> Synthesizer:
     """A synthesizer from a name (``"warp"``, with config fields as keyword overrides) or from a config."""
+    if not isinstance(spec, SynthesizerConfig) and str(spec) in LEARNED:
+        _load_learned()
     if isinstance(spec, SynthesizerConfig):
         name = spec.type
         cfg = replace(spec, **overrides) if overrides else spec

@@ -1,0 +1,781 @@
+"""Downstream benchmark (issue 6): does D-CODA make LeRobot ACT succeed more often in the simulator?
+
+The paper's comparison, measured here. Per task: record N training demos (seeds from 0, disjoint from the
+evaluation seeds at 100000), fine-tune the synthesis model on them (``dcoda``/``dmd`` only), augment them with
+each synthesizer, then train ACT with identical settings and step budget on
+
+- ``none``: the original demos alone;
+- ``dcoda`` / ``dmd`` / ``identity`` / ``warp`` / ``oracle``: original ∪ augmented (the ``augment`` output holds the
+  originals plus their twins);
+- ``more_data``: the original demos plus N extra real demos (the upper bound the paper calls "ACT (more data)"),
+
+and evaluate every policy with ``lerobot-eval`` in the MuJoCo env on the same evaluation seeds. A *cell* is
+(task, method, training seed).
+
+Resumable at every level, because the CPU config takes many hours over several sittings: each shared per-task
+step (demos, extra demos, fine-tuned model, augmented dataset) is built in a scratch folder and moved into
+place with a marker of its parameters, so a rerun reuses it and an interrupted one rebuilds it from scratch;
+each cell writes ``cells/<method>_seed<S>/result.json`` when done, so a rerun skips it; a cell interrupted
+mid-training continues from its last ACT checkpoint (``lerobot-train --resume``), and one whose resume fails
+starts again cleanly. Whatever is done at any moment can be summarised (``--report-only``): the table, the
+JSON and the chart show the finished cells and mark the missing ones.
+
+    .venv/bin/python benchmarks/downstream.py --config cpu --dry-run          # list the cells and shared steps
+    .venv/bin/python benchmarks/downstream.py --config cpu                    # run (resumes where it stopped)
+    .venv/bin/python benchmarks/downstream.py --config cpu --report-only      # table/JSON/PNG from what is done
+    .venv/bin/python benchmarks/downstream.py --config cpu --tasks coordinated_lift_ball --methods none,dcoda \\
+        --seeds 0 --steps 200 --eval-episodes 5 --work-dir outputs/downstream_try
+
+Configs: ``cpu`` sizes every cell to <= 20 minutes on the 2-core development machine (what is reduced vs the
+paper is printed and stored in the JSON under ``config.reduced_vs_paper``); ``gpu`` is the paper's scale
+(100 demos, 128 px, the ACT hyperparameters of ``policies/``) for a GPU machine; ``benchmarks/downstream_gpu.sh``
+runs a 10-minute slice of it.
+
+Writes benchmarks/results/downstream.json (``success``: task -> method -> per-seed success rates in [0, 1] of the
+finished cells, ``success_seeds`` the matching seeds, ``missing`` the unfinished cells, ``cells`` the per-cell
+details, ``config``, machine info) and benchmarks/results/downstream.png (bar chart, mean ± std over seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import fcntl
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import RESULTS, table, write_result  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+POLICY_TEMPLATE = REPO / "policies" / "act_dcoda_chunk15.yaml"
+METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data")
+SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
+LEARNED = ("dcoda", "dmd")
+# The model a fine-tune starts from (and what augment uses when fine_tune_steps is 0).
+MODEL_INIT = {"dcoda": "bundled", "dmd": "bundled:dmd"}
+# ACT chunk size per task, as in the paper's appendix: 15 for Lift Tray / Push Box, 60 for Dual Push Buttons /
+# Straighten Rope; Lift Ball was not tuned there (PerAct2's default, 10). Tasks the paper lacks: 15.
+CHUNK = {
+    "coordinated_lift_ball": 10,
+    "coordinated_lift_tray": 15,
+    "coordinated_push_box": 15,
+    "dual_push_buttons": 60,
+    "bimanual_straighten_rope": 60,
+}
+EVAL_SEED = 100000  # `lerobot-dcoda eval`'s default; recording starts at 0
+DONE = ".bench_done.json"
+
+
+@dataclasses.dataclass
+class BenchConfig:
+    """Everything that decides a result; stored in the JSON and in every cell's result (a change reruns it)."""
+
+    name: str
+    tasks: list[str]
+    methods: list[str]
+    seeds: list[int]
+    demos: int  # training demos per task (more_data adds as many again)
+    image_size: int  # wrist cameras, recording and evaluation alike (the bundled model wants 128)
+    steps: int  # ACT optimisation steps, the same for every method
+    batch_size: int
+    eval_episodes: int
+    eval_batch_size: int  # environments lerobot-eval steps at once
+    policy: dict  # overrides of policies/act_dcoda_chunk15.yaml's `policy` section (chunk size: per task)
+    device: str
+    num_workers: int
+    save_freq: int  # ACT checkpoints: an interrupted cell resumes from the last one
+    fine_tune_steps: int  # denoiser steps of train-model on the training demos; 0 = the bundled model as is
+    fine_tune_autoencoder_steps: int
+    augment_workers: int  # parallel augment shards (merged with merge-shards); 1 on 2 cores
+    k: int = 6
+    augment_seed: int = 0
+    demo_seed: int = 0
+    eval_seed: int = EVAL_SEED
+    front_size: int = 64  # the front camera is recorded but no policy input: small to save rendering
+    reduced_vs_paper: list[str] = dataclasses.field(default_factory=list)
+
+
+PAPER = (
+    "paper: 100 demos, 128x128 wrist RGB, ACT dim 512 / ff 3200 / 4 enc / 7 dec layers, batch 16, lr 1e-5, "
+    "checkpoint every 2k up to 260k iterations, best of 25 validation episodes, 25 test episodes"
+)
+
+CONFIGS = {
+    # Per cell on 2 cores: ~0.5 s per ACT step at 128 px dim 256 batch 8 on an idle machine (end_to_end.sh,
+    # FACTS.md §5) and ~6 s per evaluation episode of an untrained policy (full-length episodes; rendering
+    # dominates): 1500 steps + 30 episodes ~ 12.5 + 3 min + ~0.5 min start-up. Measured with 1 thread while
+    # another training shared the cores: 1.0 s per step (1500 steps would then take 25 min) and 6.3 s per episode.
+    "cpu": BenchConfig(
+        name="cpu",
+        tasks=["coordinated_lift_ball", "coordinated_lift_tray", "dual_push_buttons"],
+        methods=list(METHODS),
+        seeds=[0, 1, 2],
+        demos=10,
+        image_size=128,
+        steps=1500,
+        batch_size=8,
+        eval_episodes=30,
+        eval_batch_size=1,
+        policy={"dim_model": 256, "dim_feedforward": 1024, "n_decoder_layers": 1},
+        device="cpu",
+        num_workers=0,
+        save_freq=500,
+        fine_tune_steps=300,
+        fine_tune_autoencoder_steps=0,
+        augment_workers=1,
+        reduced_vs_paper=[
+            "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
+            "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
+            "1500 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
+            "30 evaluation episodes per cell (paper 25 test episodes; issue asks >= 50 for the full config)",
+            "synthesis model: bundled, fine-tuned 300 denoiser steps on the 10 demos (paper: trained per task)",
+            "images kept at 128 px (the bundled synthesis model is trained at 128)",
+        ],
+    ),
+    "gpu": BenchConfig(
+        name="gpu",
+        tasks=["coordinated_lift_ball", "coordinated_lift_tray", "dual_push_buttons"],
+        methods=list(METHODS),
+        seeds=[0, 1, 2],
+        demos=100,
+        image_size=128,
+        steps=20000,
+        batch_size=16,
+        eval_episodes=50,
+        eval_batch_size=10,
+        policy={},
+        device="cuda",
+        num_workers=4,
+        save_freq=5000,
+        fine_tune_steps=2000,
+        fine_tune_autoencoder_steps=0,
+        augment_workers=8,
+        reduced_vs_paper=[
+            "20k ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
+            "synthesis model: bundled, fine-tuned 2000 denoiser steps per task (paper: trained per task)",
+        ],
+    ),
+}
+
+
+# ----------------------------------------------------------------------------------------------- helpers
+
+
+def log(msg: str) -> None:
+    print(f"[downstream {time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def run_logged(cmd: list[str], logfile: Path, env: dict | None = None) -> None:
+    """Run a child with its output in ``logfile``; raise with the log's tail on failure (the cell stays unfinished)."""
+    logfile.parent.mkdir(parents=True, exist_ok=True)
+    with logfile.open("a") as fh:
+        fh.write(f"\n$ {' '.join(cmd)}\n")
+        fh.flush()
+        rc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}).returncode
+    if rc != 0:
+        raise RuntimeError(f"exit {rc}: {' '.join(cmd[:6])} ...; log {logfile}:\n{logfile.read_text()[-3000:]}")
+
+
+def cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "lerobot_dcoda.cli.main", *args]
+
+
+def done_marker(path: Path) -> dict | None:
+    f = path / DONE
+    return json.loads(f.read_text()) if f.is_file() else None
+
+
+def build_step(path: Path, params: dict, build, what: str) -> Path:
+    """Reuse ``path`` when its marker says it was built with ``params``; else build it in a scratch sibling.
+
+    The scratch folder is moved into place only when complete, so an interrupted build leaves nothing that
+    a rerun could mistake for a result.
+    """
+    marker = done_marker(path)
+    if marker is not None and marker.get("params") == params:
+        log(f"reusing {what}: {path}")
+        return path
+    if marker is not None:
+        log(f"{what}: cached at {path} with other parameters; rebuilding")
+    tmp = path.parent / f".{path.name}.partial"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    log(f"building {what} ...")
+    build(tmp)
+    seconds = time.perf_counter() - t0
+    (tmp / DONE).write_text(json.dumps({"params": params, "seconds": seconds}, indent=2))
+    shutil.rmtree(path, ignore_errors=True)
+    os.replace(tmp, path)
+    log(f"built {what} in {seconds:.0f} s")
+    return path
+
+
+# ------------------------------------------------------------------------------------------ shared steps
+
+
+def model_fingerprint(model: str) -> str | None:
+    """A hash of a synthesis model's files (names, sizes, model_index.json), so that a re-trained bundled model
+    or a rebuilt fine-tune invalidates the augmented datasets made with the old one."""
+    import hashlib
+
+    if model.startswith("bundled"):
+        variant = model.partition(":")[2] or "dcoda"
+        path = REPO / "lerobot_dcoda" / "models" / "bundled" / variant
+    else:
+        path = Path(model)
+    if not path.is_dir():
+        return None
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.rglob("*") if p.is_file() and p.name != DONE):
+        h.update(f"{f.relative_to(path)}:{f.stat().st_size}".encode())
+    if (path / "model_index.json").is_file():
+        h.update((path / "model_index.json").read_bytes())
+    return h.hexdigest()[:16]
+
+
+class Task:
+    """The shared, cached per-task steps under ``<work>/<task>/``; each built on first use."""
+
+    def __init__(self, cfg: BenchConfig, work: Path, task: str) -> None:
+        self.cfg, self.task, self.dir = cfg, task, work / task
+        self.logs = self.dir / "logs"
+
+    def _record_params(self) -> dict:
+        c = self.cfg
+        return {"task": self.task, "seed": c.demo_seed, "wrist_size": c.image_size, "front_size": c.front_size}
+
+    def demos(self) -> Path:
+        c = self.cfg
+        params = {**self._record_params(), "episodes": c.demos}
+
+        def build(tmp: Path) -> None:
+            run_logged(self._record_cmd(tmp, c.demos, c.demo_seed), self.logs / "record_demos.log")
+
+        return build_step(self.dir / "demos", params, build, f"{self.task}: {c.demos} training demos")
+
+    def more_data(self) -> Path:
+        """The training demos plus as many new ones (``record --resume``: seeds continue after theirs)."""
+        c = self.cfg
+        demos = self.demos()
+        params = {**self._record_params(), "episodes": 2 * c.demos, "base": done_marker(demos)["params"]}
+
+        def build(tmp: Path) -> None:
+            shutil.copytree(demos, tmp)
+            (tmp / DONE).unlink()
+            cmd = self._record_cmd(tmp, c.demos, c.demo_seed) + ["--resume"]
+            run_logged(cmd, self.logs / "record_more_data.log")
+
+        return build_step(self.dir / "more_data", params, build, f"{self.task}: {c.demos} + {c.demos} demos")
+
+    def _record_cmd(self, root: Path, episodes: int, seed: int) -> list[str]:
+        c = self.cfg
+        return cli(
+            "record", "--task", self.task, "--num-episodes", str(episodes), "--repo-id", self.repo_id,
+            "--root", str(root), "--seed", str(seed), "--wrist-size", str(c.image_size),
+            "--front-size", str(c.front_size),
+        )  # fmt: skip
+
+    @property
+    def repo_id(self) -> str:
+        return f"local/downstream_{self.task}"
+
+    def model(self, variant: str) -> str:
+        """The synthesis model for ``variant``: the bundled one, or it fine-tuned on the training demos."""
+        c = self.cfg
+        if c.fine_tune_steps <= 0:
+            return MODEL_INIT[variant]
+        demos = self.demos()
+        params = {
+            "variant": variant,
+            "init": MODEL_INIT[variant],
+            "denoiser_steps": c.fine_tune_steps,
+            "autoencoder_steps": c.fine_tune_autoencoder_steps,
+            "demos": done_marker(demos)["params"],
+        }
+
+        def build(tmp: Path) -> None:
+            cmd = cli(
+                "train-model", "--repo-id", self.repo_id, "--root", str(demos), "--output-dir", str(tmp),
+                "--variant", variant, "--init", MODEL_INIT[variant], "--denoiser-steps", str(c.fine_tune_steps),
+                "--autoencoder-steps", str(c.fine_tune_autoencoder_steps), "--progress", "false", "--overwrite",
+            )  # fmt: skip
+            run_logged(cmd, self.logs / f"train_model_{variant}.log")
+
+        what = f"{self.task}: {variant} model fine-tuned {c.fine_tune_steps} steps"
+        return str(build_step(self.dir / "models" / variant, params, build, what))
+
+    def augmented(self, synthesizer: str) -> Path:
+        c = self.cfg
+        demos = self.demos()
+        model = self.model(synthesizer) if synthesizer in LEARNED else None
+        params = {
+            "synthesizer": synthesizer,
+            "model": model,
+            "k": c.k,
+            "seed": c.augment_seed,
+            "demos": done_marker(demos)["params"],
+        }
+        if model is not None:
+            params["model_fingerprint"] = model_fingerprint(model)
+
+        def build(tmp: Path) -> None:
+            common = ["--repo-id", self.repo_id, "--root", str(demos), "--synthesizer", synthesizer]
+            common += ["--k", str(c.k), "--seed", str(c.augment_seed)]
+            if model is not None:
+                common += ["--model", model]
+            out = ["--output-repo-id", f"{self.repo_id}_{synthesizer}", "--output-root", str(tmp), "--overwrite"]
+            logfile = self.logs / f"augment_{synthesizer}.log"
+            n = min(c.augment_workers, c.demos)
+            if n <= 1:
+                run_logged(cli("augment", *common, *out), logfile)
+                return
+            # Scale-out on many cores: n shard processes, then merge-shards (same result as one run).
+            shards = [tmp.parent / f".{tmp.name}.shard{i}" for i in range(n)]
+            procs = []
+            for i, shard in enumerate(shards):
+                shutil.rmtree(shard, ignore_errors=True)
+                cmd = cli("augment", *common, "--output-root", str(shard), "--num-shards", str(n))
+                cmd += ["--shard-index", str(i), "--overwrite"]
+                fh = (self.logs / f"augment_{synthesizer}_shard{i}.log").open("w")
+                procs.append((subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT), fh, cmd))
+            failed = []
+            for proc, fh, cmd in procs:
+                if proc.wait() != 0:
+                    failed.append(" ".join(cmd))
+                fh.close()
+            if failed:
+                raise RuntimeError(f"augment shards failed: {failed}; logs in {self.logs}")
+            merge = cli("merge-shards", "--repo-id", self.repo_id, "--root", str(demos), "--shards")
+            run_logged(merge + [str(s) for s in shards] + out, logfile)
+            for s in shards:
+                shutil.rmtree(s, ignore_errors=True)
+
+        return build_step(self.dir / "augmented" / synthesizer, params, build, f"{self.task}: augment {synthesizer}")
+
+    def dataset(self, method: str) -> Path:
+        """What ACT trains on for ``method``."""
+        if method == "none":
+            return self.demos()
+        if method == "more_data":
+            return self.more_data()
+        return self.augmented(method)
+
+    def shared_steps(self, method: str) -> list[str]:
+        """The shared folders ``method`` needs, for --dry-run (nothing is built)."""
+        steps = ["demos"]
+        if method == "more_data":
+            steps.append("more_data")
+        if method in LEARNED and self.cfg.fine_tune_steps > 0:
+            steps.append(f"models/{method}")
+        if method in SYNTHESIZERS:
+            steps.append(f"augmented/{method}")
+        return steps
+
+    def cached(self, step: str) -> bool:
+        return done_marker(self.dir / step) is not None
+
+
+# ------------------------------------------------------------------------------------------------- cells
+
+
+def policy_file(cfg: BenchConfig, work: Path, task: str) -> Path:
+    """The ACT config for ``task``: policies/act_dcoda_chunk15.yaml with this config's overrides and chunk size."""
+    import yaml
+
+    spec = yaml.safe_load(POLICY_TEMPLATE.read_text())
+    chunk = CHUNK.get(task, 15)
+    spec["policy"].update({**cfg.policy, "chunk_size": chunk, "n_action_steps": chunk, "device": cfg.device})
+    for key in ("observation.images.left_wrist", "observation.images.right_wrist"):
+        spec["policy"]["input_features"][key]["shape"] = [3, cfg.image_size, cfg.image_size]
+    spec["batch_size"] = cfg.batch_size
+    spec["num_workers"] = cfg.num_workers
+    path = work / f"policy_{task}.yaml"
+    text = yaml.safe_dump(spec, sort_keys=False)
+    if not path.is_file() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return path
+
+
+def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
+    """What a cell's result depends on; a finished cell with other settings is run again."""
+    return {
+        "task": task,
+        "method": method,
+        "seed": seed,
+        "demos": cfg.demos,
+        "image_size": cfg.image_size,
+        "steps": cfg.steps,
+        "batch_size": cfg.batch_size,
+        "policy": {**cfg.policy, "chunk_size": CHUNK.get(task, 15)},
+        "eval_episodes": cfg.eval_episodes,
+        "eval_seed": cfg.eval_seed,
+        "fine_tune_steps": cfg.fine_tune_steps if method in LEARNED else None,
+        "k": cfg.k if method in SYNTHESIZERS else None,
+    }
+
+
+def cell_dir(work: Path, task: str, method: str, seed: int) -> Path:
+    return work / task / "cells" / f"{method}_seed{seed}"
+
+
+def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int) -> dict | None:
+    f = cell_dir(work, task, method, seed) / "result.json"
+    if not f.is_file():
+        return None
+    res = json.loads(f.read_text())
+    if res.get("settings") != cell_settings(cfg, task, method, seed):
+        return None
+    current = done_marker(Path(res.get("dataset", "")))
+    if current is not None and res.get("dataset_marker") not in (None, current):
+        return None  # trained on a dataset that has been rebuilt since (other demos, another model)
+    return res
+
+
+def trained_step(train: Path) -> int | None:
+    f = train / "checkpoints" / "last" / "training_state" / "training_step.json"
+    try:
+        return int(json.loads(f.read_text())["step"])
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def train_policy(cfg: BenchConfig, work: Path, task: str, dataset: Path, seed: int, cdir: Path) -> Path:
+    """ACT via ``lerobot-train``; continues an interrupted run from its last checkpoint, else starts clean."""
+    train = cdir / "train"
+    logfile = cdir / "train.log"
+    fresh = [
+        sys.executable, "-m", "lerobot.scripts.lerobot_train", f"--config_path={policy_file(cfg, work, task)}",
+        f"--dataset.repo_id=local/downstream_{task}", f"--dataset.root={dataset}", f"--policy.device={cfg.device}",
+        f"--steps={cfg.steps}", f"--save_freq={min(cfg.save_freq, cfg.steps)}", f"--seed={seed}",
+        f"--output_dir={train}", "--wandb.enable=false", "--policy.push_to_hub=false",
+    ]  # fmt: skip
+    step = trained_step(train)
+    if step is not None and step >= cfg.steps:
+        return train
+    if step is not None:
+        log(f"  resuming ACT training at step {step}/{cfg.steps}")
+        resume = [
+            sys.executable, "-m", "lerobot.scripts.lerobot_train",
+            f"--config_path={train / 'checkpoints' / 'last' / 'pretrained_model' / 'train_config.json'}",
+            "--resume=true", f"--steps={cfg.steps}",
+        ]  # fmt: skip
+        try:
+            run_logged(resume, logfile)
+            if (trained_step(train) or 0) >= cfg.steps:
+                return train
+        except RuntimeError as err:
+            log(f"  resume failed ({str(err).splitlines()[0]}); training again from scratch")
+    shutil.rmtree(train, ignore_errors=True)
+    run_logged(fresh, logfile)
+    if (trained_step(train) or 0) < cfg.steps:
+        raise RuntimeError(f"lerobot-train ended before step {cfg.steps}; see {logfile}")
+    return train
+
+
+def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
+    """``lerobot-dcoda eval`` (lerobot-eval with the gym_dcoda plugin) on the shared evaluation seeds."""
+    out = cdir / "eval"
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = cli(
+        "eval", "--policy-path", str(train / "checkpoints" / "last" / "pretrained_model"), "--task", task,
+        "--n-episodes", str(cfg.eval_episodes), "--batch-size", str(cfg.eval_batch_size), "--device", cfg.device,
+        "--seed", str(cfg.eval_seed), "--wrist-size", str(cfg.image_size), "--front-size", str(cfg.front_size),
+        "--output-dir", str(out),
+    )  # fmt: skip
+    run_logged(cmd, cdir / "eval.log")
+    info = json.loads((out / "eval_info.json").read_text())
+    overall = info.get("overall", info)
+    successes = [bool(x) for t in info.get("per_task") or [] for x in (t.get("metrics") or {}).get("successes", [])]
+    n = int(overall.get("n_episodes", len(successes)))
+    if len(successes) != n:  # another lerobot-eval layout: the aggregate is authoritative
+        successes = []
+    rate = sum(successes) / n if successes else float(overall["pc_success"]) / 100.0
+    return {"success_rate": rate, "n_episodes": n, "n_success": sum(successes) if successes else round(rate * n)}
+
+
+def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int) -> dict:
+    cdir = cell_dir(work, task.task, method, seed)
+    cdir.mkdir(parents=True, exist_ok=True)
+    (cdir / "result.json").unlink(missing_ok=True)
+    dataset = task.dataset(method)
+    t0 = time.perf_counter()
+    train = train_policy(cfg, work, task.task, dataset, seed, cdir)
+    t1 = time.perf_counter()
+    ev = evaluate(cfg, task.task, train, cdir)
+    t2 = time.perf_counter()
+    result = {
+        "settings": cell_settings(cfg, task.task, method, seed),
+        **ev,
+        "train_seconds": t1 - t0,  # of this invocation (a resumed cell counts only its remaining steps)
+        "eval_seconds": t2 - t1,
+        "dataset": str(dataset),
+        "dataset_marker": done_marker(dataset),
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
+    tmp = cdir / "result.json.tmp"
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, cdir / "result.json")
+    # Disk: ~70 MB of weights per cell at the CPU size, 3x that with the optimizer state, which only a resume
+    # needs; keep the last checkpoint's weights (what was evaluated) and drop the rest.
+    ckpts = train / "checkpoints"
+    last = (ckpts / "last").resolve()
+    for d in ckpts.iterdir():
+        if d.name != "last" and d.resolve() != last:
+            shutil.rmtree(d, ignore_errors=True)
+    (last / "training_state" / "optimizer_state.safetensors").unlink(missing_ok=True)
+    return result
+
+
+# ------------------------------------------------------------------------------------------------ report
+
+
+def fmt_cell(rates: list[float], expected: int) -> str:
+    if not rates:
+        return "—"
+    mean = 100 * statistics.fmean(rates)
+    std = 100 * statistics.pstdev(rates) if len(rates) > 1 else 0.0
+    mark = "" if len(rates) == expected else f" ({len(rates)}/{expected})"
+    return f"{mean:.1f} ± {std:.1f}{mark}"
+
+
+def collect(cfg: BenchConfig, work: Path) -> dict:
+    success, seeds_of, cells, missing = {}, {}, [], []
+    for task in cfg.tasks:
+        for method in cfg.methods:
+            for seed in cfg.seeds:
+                res = finished(work, cfg, task, method, seed)
+                if res is None:
+                    missing.append({"task": task, "method": method, "seed": seed})
+                    continue
+                success.setdefault(task, {}).setdefault(method, []).append(res["success_rate"])
+                seeds_of.setdefault(task, {}).setdefault(method, []).append(seed)
+                cells.append(
+                    {k: res[k] for k in res if k not in ("settings", "dataset_marker")}
+                    | {"task": task, "method": method, "seed": seed}
+                )
+    shared = {}  # what each cached per-task step cost to build (for sizing a run)
+    for task in cfg.tasks:
+        for marker in sorted((work / task).glob(f"**/{DONE}")):
+            seconds = json.loads(marker.read_text()).get("seconds")
+            shared.setdefault(task, {})[str(marker.parent.relative_to(work / task))] = seconds
+    return {"success": success, "success_seeds": seeds_of, "missing": missing, "cells": cells, "shared_steps": shared}
+
+
+def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | None) -> dict:
+    data = collect(cfg, work)
+    success = data["success"]
+    n = len(cfg.seeds)
+    rows = [[task] + [fmt_cell(success.get(task, {}).get(m, []), n) for m in cfg.methods] for task in cfg.tasks]
+    means = []
+    for m in cfg.methods:
+        per_task = [statistics.fmean(success[t][m]) for t in cfg.tasks if success.get(t, {}).get(m)]
+        complete = len(per_task) == len(cfg.tasks)
+        means.append(f"{100 * statistics.fmean(per_task):.1f}" + ("" if complete else "*") if per_task else "—")
+    rows.append(["mean over tasks"] + means)
+    print(f"\nsuccess % (mean ± std over seeds {cfg.seeds}; '(k/{n})' = only k seeds done, '—' = none done,")
+    print("'*' = mean over the tasks done only)")
+    print(table(rows, ["task"] + list(cfg.methods)))
+    total = len(cfg.tasks) * len(cfg.methods) * n
+    print(f"cells done: {total - len(data['missing'])}/{total}")
+    cell_s = [c["train_seconds"] + c["eval_seconds"] for c in data["cells"]]
+    if cell_s:
+        print(f"cell time (train + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
+              f"max {max(cell_s) / 60:.1f} min")  # fmt: skip
+    print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
+    payload = {
+        **data,
+        "methods": list(cfg.methods),
+        "tasks": list(cfg.tasks),
+        "seeds": list(cfg.seeds),
+        "complete": not data["missing"],
+        "config": dataclasses.asdict(cfg) | {"paper": PAPER, "chunk_size": {t: CHUNK.get(t, 15) for t in cfg.tasks}},
+        "work_dir": str(work),
+        "table": rows,
+    }
+    write_result("downstream", payload, path=results_path)
+    if plot_path is not None:
+        plot(cfg, success, plot_path)
+    return payload
+
+
+def plot(cfg: BenchConfig, success: dict, path: Path) -> None:
+    """Grouped bars per task, one per method, mean ± std over seeds; missing cells are left empty."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    width = 0.8 / max(1, len(cfg.methods))
+    colors = plt.get_cmap("tab10").colors
+    fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(cfg.tasks) * len(cfg.methods) / 3), 4.2))
+    for j, m in enumerate(cfg.methods):
+        xs, ys, es = [], [], []
+        for i, t in enumerate(cfg.tasks):
+            x = i + (j - (len(cfg.methods) - 1) / 2) * width
+            rates = success.get(t, {}).get(m)
+            if rates:
+                xs.append(x)
+                ys.append(100 * statistics.fmean(rates))
+                es.append(100 * statistics.pstdev(rates) if len(rates) > 1 else 0.0)
+            else:  # a cell not run yet: say so instead of drawing a 0 % bar
+                ax.text(x, 1, "n/a", ha="center", va="bottom", rotation=90, fontsize=6, color="grey")
+        ax.bar(xs, ys, width, yerr=es, capsize=2, color=colors[j % len(colors)])
+    ax.set_xticks(range(len(cfg.tasks)), cfg.tasks, fontsize=8)
+    ax.set_ylabel("success %")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"ACT success in gym_dcoda ({cfg.name} config; mean ± std over seeds {cfg.seeds})", fontsize=9)
+    handles = [Patch(color=colors[j % len(colors)], label=m) for j, m in enumerate(cfg.methods)]
+    ax.legend(handles=handles, fontsize=7, ncol=len(cfg.methods), loc="upper center", bbox_to_anchor=(0.5, -0.1))
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+# -------------------------------------------------------------------------------------------------- main
+
+
+def csv(text: str, cast=str) -> list:
+    return [cast(x.strip()) for x in text.split(",") if x.strip()]
+
+
+def make_config(args: argparse.Namespace) -> BenchConfig:
+    cfg = dataclasses.replace(CONFIGS[args.config])
+    for name, cast in (("tasks", str), ("methods", str), ("seeds", int)):
+        if getattr(args, name):
+            setattr(cfg, name, csv(getattr(args, name), cast))
+    overrides = {
+        "demos": args.demos, "steps": args.steps, "eval_episodes": args.eval_episodes, "image_size": args.image_size,
+        "batch_size": args.batch_size, "fine_tune_steps": args.fine_tune_steps, "device": args.device,
+        "eval_batch_size": args.eval_batch_size, "save_freq": args.save_freq, "augment_workers": args.augment_workers,
+        "num_workers": args.num_workers,
+    }  # fmt: skip
+    changed = []
+    for k, v in overrides.items():
+        if v is not None and v != getattr(cfg, k):
+            setattr(cfg, k, v)
+            changed.append(f"{k}={v}")
+    if args.policy:
+        cfg.policy = {**cfg.policy, **json.loads(args.policy)}
+        changed.append(f"policy={args.policy}")
+    if changed:  # the stored config says the numbers are not the named config's
+        cfg.reduced_vs_paper = cfg.reduced_vs_paper + [f"overridden on the command line: {', '.join(changed)}"]
+    bad = [m for m in cfg.methods if m not in METHODS]
+    if bad:
+        raise SystemExit(f"unknown methods {bad}; choose from {list(METHODS)}")
+    import gym_dcoda
+
+    for t in cfg.tasks:
+        gym_dcoda.get_task(t)  # unknown task -> error listing the tasks
+    if 2 * cfg.demos * 2 + cfg.demo_seed >= cfg.eval_seed:  # record tries up to 2 seeds per kept episode
+        raise SystemExit("training seeds could reach the evaluation seeds: fewer demos or a larger eval seed")
+    return cfg
+
+
+def order(cfg: BenchConfig) -> list[tuple[str, str, int]]:
+    """Seed-major: a run stopped early (time budget, interruption) has whole seeds of the comparison first."""
+    return [(t, m, s) for s in cfg.seeds for t in cfg.tasks for m in cfg.methods]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", choices=sorted(CONFIGS), default="cpu")
+    p.add_argument("--tasks", help="comma-separated; default: the config's")
+    p.add_argument("--methods", help=f"comma-separated from {','.join(METHODS)}; default: all")
+    p.add_argument("--seeds", help="comma-separated ACT training seeds; default 0,1,2")
+    p.add_argument("--demos", type=int, help="training demos per task")
+    p.add_argument("--steps", type=int, help="ACT training steps (every method alike)")
+    p.add_argument("--eval-episodes", type=int)
+    p.add_argument("--eval-batch-size", type=int, help="environments lerobot-eval runs at once")
+    p.add_argument("--image-size", type=int, help="wrist camera size (recording and evaluation)")
+    p.add_argument("--batch-size", type=int, help="ACT batch size")
+    p.add_argument("--policy", help="JSON overrides of the ACT policy section, e.g. '{\"dim_model\": 128}'")
+    p.add_argument("--fine-tune-steps", type=int, help="train-model denoiser steps on the demos; 0 = bundled as is")
+    p.add_argument("--save-freq", type=int, help="ACT checkpoint interval (what an interrupted cell resumes from)")
+    p.add_argument("--augment-workers", type=int, help="parallel augment shards")
+    p.add_argument("--num-workers", type=int, help="lerobot-train dataloader workers")
+    p.add_argument("--device", help="cpu or cuda")
+    p.add_argument("--work-dir", help="default: outputs/downstream/<config>")
+    p.add_argument("--results", default=str(RESULTS / "downstream.json"), help="the JSON summary")
+    p.add_argument("--plot", default=str(RESULTS / "downstream.png"), help="the bar chart ('' for none)")
+    p.add_argument("--time-budget", type=float, help="seconds: start no new cell after this (then report)")
+    p.add_argument("--dry-run", action="store_true", help="list the cells and shared steps; run nothing")
+    p.add_argument("--report-only", action="store_true", help="table/JSON/PNG from the finished cells; run nothing")
+    p.add_argument("--keep-going", action="store_true", help="a failing cell is logged and skipped, not fatal")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cfg = make_config(args)
+    work = Path(args.work_dir or REPO / "outputs" / "downstream" / cfg.name).resolve()
+    results, plot_path = Path(args.results), (Path(args.plot) if args.plot else None)
+    tasks = {t: Task(cfg, work, t) for t in cfg.tasks}
+
+    if args.dry_run:
+        rows = []
+        for t, m, s in order(cfg):
+            steps = tasks[t].shared_steps(m)
+            state = "done" if finished(work, cfg, t, m, s) else "todo"
+            shared = ", ".join(f"{x}{'' if tasks[t].cached(x) else ' (build)'}" for x in steps)
+            rows.append([t, m, s, state, shared])
+        print(table(rows, ["task", "method", "seed", "cell", "shared steps (cached unless 'build')"]))
+        print(f"{sum(r[3] == 'todo' for r in rows)} of {len(rows)} cells to run; work dir {work}")
+        print(f"ACT: {cfg.steps} steps, batch {cfg.batch_size}, {cfg.image_size} px, policy overrides {cfg.policy}, "
+              f"device {cfg.device}; eval {cfg.eval_episodes} episodes from seed {cfg.eval_seed}")  # fmt: skip
+        print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
+        return 0
+    if args.report_only:
+        report(cfg, work, results, plot_path)
+        return 0
+
+    work.mkdir(parents=True, exist_ok=True)
+    lock = (work / ".lock").open("w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise SystemExit(f"another downstream run holds {work}/.lock; use --report-only to see its progress") from None
+    t_start = time.perf_counter()
+    failures = []
+    for t, m, s in order(cfg):
+        if finished(work, cfg, t, m, s):
+            log(f"cell {t} / {m} / seed {s}: done before, reusing its result")
+            continue
+        if args.time_budget is not None and time.perf_counter() - t_start > args.time_budget:
+            log(f"time budget of {args.time_budget:.0f} s spent: not starting {t} / {m} / seed {s}")
+            break
+        log(f"cell {t} / {m} / seed {s}: running")
+        try:
+            res = run_cell(cfg, work, tasks[t], m, s)
+        except (RuntimeError, OSError) as err:
+            if not args.keep_going:
+                raise
+            failures.append(f"{t}/{m}/{s}: {str(err).splitlines()[0]}")
+            log(f"cell {t} / {m} / seed {s} FAILED: {err}")
+            continue
+        log(
+            f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
+            f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s)"
+        )
+    report(cfg, work, results, plot_path)
+    for f in failures:
+        print(f"failed: {f}")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""benchmarks/downstream.py: a real tiny end-to-end comparison, its resumability, and partial-result reporting.
+
+The tiny run is the whole pipeline at toy size (2 demos at 64 px, 5 ACT steps, 1 evaluation episode) so that
+the plumbing between record, augment, lerobot-train and lerobot-eval is exercised for real; the numbers it
+produces mean nothing. The report test fakes finished cells to check what a partially done comparison shows.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _load():
+    """The benchmark script as a module (benchmarks/ is no package; its dataclasses need it in sys.modules)."""
+    if "downstream_benchmark" in sys.modules:
+        return sys.modules["downstream_benchmark"]
+    spec = importlib.util.spec_from_file_location("downstream_benchmark", ROOT / "benchmarks" / "downstream.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["downstream_benchmark"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+TINY = [
+    "--config", "cpu", "--tasks", "coordinated_lift_ball", "--methods", "none,identity", "--seeds", "0",
+    "--demos", "2", "--steps", "5", "--save-freq", "5", "--batch-size", "2", "--eval-episodes", "1",
+    "--image-size", "64", "--fine-tune-steps", "0",
+]  # fmt: skip
+
+
+def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
+    ds = _load()
+    work, results = tmp_path / "work", tmp_path / "downstream.json"
+    args = TINY + ["--work-dir", str(work), "--results", str(results), "--plot", str(tmp_path / "downstream.png")]
+    assert ds.main(args) == 0
+    data = json.loads(results.read_text())
+    assert set(data["success"]) == {"coordinated_lift_ball"}
+    for method in ("none", "identity"):
+        rates = data["success"]["coordinated_lift_ball"][method]
+        assert len(rates) == 1 and all(0.0 <= r <= 1.0 for r in rates)
+        assert data["success_seeds"]["coordinated_lift_ball"][method] == [0]
+    assert data["missing"] == [] and data["complete"]
+    assert data["config"]["steps"] == 5 and "machine" in data
+    assert (tmp_path / "downstream.png").stat().st_size > 0
+    # original ∪ augmented: the identity dataset holds the 2 demos and their 2 twins
+    info = json.loads((work / "coordinated_lift_ball" / "augmented" / "identity" / "meta" / "info.json").read_text())
+    assert info["total_episodes"] == 4
+
+    cells = sorted((work / "coordinated_lift_ball" / "cells").glob("*/result.json"))
+    assert len(cells) == 2
+    before = {p: p.stat().st_mtime_ns for p in cells}
+    train_logs = {p: (p.parent / "train.log").stat().st_mtime_ns for p in cells}
+    capsys.readouterr()
+    assert ds.main(args) == 0  # the second invocation reuses every finished cell: nothing is trained again
+    out = capsys.readouterr().out
+    assert out.count("done before, reusing its result") == 2
+    assert {p: p.stat().st_mtime_ns for p in cells} == before
+    assert {p: (p.parent / "train.log").stat().st_mtime_ns for p in cells} == train_logs
+
+
+def test_partial_results_are_reported(tmp_path, capsys):
+    """Finished cells are summarised; unfinished ones are listed as missing and shown as such in the table."""
+    ds = _load()
+    work = tmp_path / "work"
+    cfg = ds.make_config(ds.build_parser().parse_args([]))
+    for method, seed, rate in (("none", 0, 0.2), ("none", 1, 0.4), ("dcoda", 0, 0.6)):
+        cdir = ds.cell_dir(work, "coordinated_lift_ball", method, seed)
+        cdir.mkdir(parents=True)
+        result = {"settings": ds.cell_settings(cfg, "coordinated_lift_ball", method, seed), "success_rate": rate}
+        result |= {"n_episodes": 30, "n_success": round(30 * rate), "train_seconds": 600.0, "eval_seconds": 100.0}
+        (cdir / "result.json").write_text(json.dumps(result))
+    # a cell run with other settings does not count
+    stale = ds.cell_dir(work, "coordinated_lift_ball", "dmd", 0)
+    stale.mkdir(parents=True)
+    (stale / "result.json").write_text(json.dumps({"settings": {"steps": 1}, "success_rate": 1.0}))
+
+    results = tmp_path / "downstream.json"
+    assert ds.main(["--work-dir", str(work), "--results", str(results), "--plot", "", "--report-only"]) == 0
+    data = json.loads(results.read_text())
+    assert data["success"] == {"coordinated_lift_ball": {"none": [0.2, 0.4], "dcoda": [0.6]}}
+    assert data["success_seeds"]["coordinated_lift_ball"]["none"] == [0, 1]
+    assert not data["complete"]
+    assert {"task": "coordinated_lift_ball", "method": "dmd", "seed": 0} in data["missing"]
+    assert len(data["missing"]) == 3 * 7 * 3 - 3
+    out = capsys.readouterr().out
+    assert "30.0 ± 10.0 (2/3)" in out and "60.0 ± 0.0 (1/3)" in out and "—" in out
+    assert math.isclose(data["cells"][0]["success_rate"], 0.2)
+
+    assert ds.main(["--work-dir", str(work), "--dry-run"]) == 0
+    listing = capsys.readouterr().out
+    assert "60 of 63 cells to run" in listing

@@ -1,0 +1,225 @@
+"""The learned synthesis model: real training on a recorded dataset, save / load, sampling, bad input (issue 4)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+TINY = [
+    "--autoencoder-channels", "8", "16", "32",
+    "--latent-channels", "4",
+    "--denoiser-channels", "16", "32",
+    "--autoencoder-batch-size", "8",
+    "--autoencoder-crop", "32",
+    "--batch-size", "4",
+    "--pairs-per-frame", "1",
+    "--log-every", "10",
+    "--save-every", "40",
+    "--num-inference-steps", "3",
+    "--lr", "2e-3",
+    "--progress", "false",
+]  # fmt: skip
+
+
+def _train(ds, out, *extra):
+    from lerobot_dcoda.cli.main import main
+
+    rc = main(["train-model", "--repo-id", ds.repo_id, "--root", ds.root, "--output-dir", str(out), *TINY, *extra])
+    assert rc == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_model(lift_ball_dataset, tmp_path_factory):
+    """A tiny dcoda model trained for real (80 autoencoder + 200 denoiser steps) on two recorded episodes."""
+    out = tmp_path_factory.mktemp("models") / "dcoda"
+    return _train(lift_ball_dataset, out, "--autoencoder-steps", "80", "--denoiser-steps", "200", "--save-every", "100")
+
+
+def _log(path):
+    return [json.loads(line) for line in (path / "train_log.jsonl").read_text().splitlines()]
+
+
+def test_training_loss_drops_and_model_is_complete(tiny_model):
+    log = _log(tiny_model)
+    losses = [r["train_loss"] for r in log if r["stage"] == "autoencoder" and "train_loss" in r]
+    assert len(losses) == 8
+    assert np.mean(losses[-2:]) < 0.8 * np.mean(losses[:2]), losses
+    # the denoiser's loss on a fixed held-out batch (fixed noise and timesteps), before and after training
+    fixed = [r["fixed_loss"] for r in log if r["stage"] == "denoiser_dcoda" and "fixed_loss" in r]
+    assert len(fixed) == 3  # step 0, 100, 200
+    # Most of a residual's v-target is unpredictable noise (for x0 independent of the conditioning the best
+    # possible loss equals the initial one), so a few percent on a fixed batch is real learning.
+    assert fixed[-1] < 0.95 * fixed[0], fixed
+    info = json.loads((tiny_model / "model_index.json").read_text())
+    assert info["variant"] == "dcoda" and info["image_size"] == [128, 128] and info["uses_depth"]
+    assert info["robot_types"] == ["dcoda_bimanual_ur5e"]
+    for sub in ("autoencoder", "denoiser"):
+        assert (tiny_model / sub / "diffusion_pytorch_model.safetensors").is_file()
+        assert (tiny_model / sub / "config.json").is_file()
+    assert list((tiny_model / "samples").glob("denoiser_dcoda_*.png"))
+
+
+def _perturbations(rng, n):
+    """Camera-frame perturbations of 1-2 cm and a few degrees."""
+    from scipy.spatial.transform import Rotation
+
+    t = np.tile(np.eye(4), (n, 1, 1))
+    d = rng.normal(size=(n, 3))
+    t[:, :3, 3] = d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0.01, 0.02, (n, 1))
+    t[:, :3, :3] = Rotation.from_rotvec(rng.uniform(-0.05, 0.05, (n, 3))).as_matrix()
+    return t
+
+
+def _batch(ds, n=6, seed=0):
+    from lerobot_dcoda.dataset.reader import open_source
+    from lerobot_dcoda.robots.profile import load_profile
+    from lerobot_dcoda.synthesis import SynthesisBatch
+    from lerobot_dcoda.synthesis.masks import episode_gripper_masks
+
+    ep = open_source(ds.repo_id, ds.root).read_episode(0)
+    prof = load_profile("dcoda_bimanual_ur5e")
+    rows = np.arange(0, 6 * n, 6)
+    rng = np.random.default_rng(seed)
+    depth = {
+        a: np.asarray(d).reshape(len(ep), 128, 128) for a, d in (("left", ep.left_depth), ("right", ep.right_depth))
+    }
+    masks = episode_gripper_masks({a: d for a, d in depth.items()})
+    return SynthesisBatch(
+        images={"left": ep.left_rgb[rows], "right": ep.right_rgb[rows]},
+        perturbations={a: _perturbations(rng, n) for a in ("left", "right")},
+        intrinsics={a: prof.arm(a).wrist_camera.intrinsics for a in ("left", "right")},
+        depth={a: d[rows] for a, d in depth.items()},
+        gripper_masks={a: m[rows] for a, m in masks.items()},
+    )
+
+
+def test_sampling_is_seeded_and_keeps_each_sample_with_its_conditioning(tiny_model, lift_ball_dataset):
+    from lerobot_dcoda.synthesis import make_synthesizer
+
+    syn = make_synthesizer("dcoda", model=str(tiny_model))
+    assert syn.evals_per_pair == 3
+    batch = _batch(lift_ball_dataset)
+    a = syn(batch, seed=3)
+    b = syn(_batch(lift_ball_dataset), seed=3)
+    for arm in ("left", "right"):
+        assert a.images[arm].shape == batch.images[arm].shape and a.images[arm].dtype == np.uint8
+        np.testing.assert_array_equal(a.images[arm], b.images[arm])
+        # the gripper is fixed in a wrist view: its pixels come back from the source exactly
+        m = batch.gripper_masks[arm]
+        assert m.any()
+        np.testing.assert_array_equal(a.images[arm][m], batch.images[arm][m])
+    # a batch in another order: every sample keeps its own conditioning (the reference misaligns them)
+    perm = np.array([3, 0, 5, 1, 4, 2])
+    p = syn(batch.take(perm), seed=3)
+    for arm in ("left", "right"):
+        m = batch.gripper_masks[arm][perm]
+        np.testing.assert_array_equal(p.images[arm][m], batch.images[arm][perm][m])
+    # identical noise for every sample: then a permuted batch gives the permuted outputs (up to float noise)
+    from lerobot_dcoda.models.pipeline import SynthesisModel
+
+    model = SynthesisModel.from_pretrained(tiny_model)
+    src = torch.randn(6, 2, 4, 16, 16)
+    base = src + 0.1 * torch.randn_like(src)
+    valid = torch.rand(6, 2, 1, 16, 16)
+    delta = torch.from_numpy(np.stack([batch.perturbations[a] for a in ("left", "right")], 1))
+    noise = torch.randn(1, 2, 4, 16, 16).expand(6, -1, -1, -1, -1)
+    z = model.generate(src, base, valid, delta, noise=noise)
+    zp = model.generate(src[perm], base[perm], valid[perm], delta[perm], noise=noise)
+    torch.testing.assert_close(zp, z[perm], atol=1e-4, rtol=1e-4)
+    assert not torch.allclose(z[0], z[1], atol=1e-3)  # samples differ: conditioning is used
+
+
+def test_save_load_roundtrip_and_half_precision(tiny_model, tmp_path):
+    from lerobot_dcoda.models.pipeline import SynthesisModel
+
+    model = SynthesisModel.from_pretrained(tiny_model)
+    model.save_pretrained(tmp_path / "half", half=True)
+    again = SynthesisModel.from_pretrained(tmp_path / "half")
+    x = torch.randn(2, 2, 4, 16, 16)
+    delta = torch.eye(4).expand(2, 2, 4, 4).clone()
+    delta[..., 0, 3] = 0.01
+    noise = torch.randn_like(x)
+    v = torch.ones(2, 2, 1, 16, 16)
+    torch.testing.assert_close(
+        model.generate(x, x, v, delta, noise=noise), again.generate(x, x, v, delta, noise=noise), atol=0.05, rtol=0.05
+    )
+
+
+def test_model_mismatch_errors(tiny_model):
+    from lerobot_dcoda.models.pipeline import ModelMismatchError, SynthesisModel
+
+    model = SynthesisModel.from_pretrained(tiny_model)
+    model.check_compatible((128, 128), ["left", "right"], "dcoda_bimanual_ur5e")
+    with pytest.raises(ModelMismatchError, match="trained on 128x128 wrist images, the dataset has 96x96"):
+        model.check_compatible((96, 96), ["left", "right"], "dcoda_bimanual_ur5e")
+    with pytest.raises(ModelMismatchError, match="robot_type is 'aloha'.*train-model"):
+        model.check_compatible((128, 128), ["left", "right"], "aloha")
+    with pytest.raises(ModelMismatchError, match="arms"):
+        model.check_compatible((128, 128), ["left"], "dcoda_bimanual_ur5e")
+    with pytest.raises(FileNotFoundError, match="not a D-CODA synthesis model"):
+        SynthesisModel.from_pretrained(tiny_model / "samples")
+
+
+def test_train_model_bad_input(lift_ball_dataset, tmp_path, tiny_model):
+    from lerobot_dcoda.configs import TrainModelConfig
+    from lerobot_dcoda.models.data import NotEnoughDataError
+    from lerobot_dcoda.models.training import train_model
+
+    ds = lift_ball_dataset
+    with pytest.raises(NotEnoughDataError, match="needs at least 3"):
+        train_model(
+            TrainModelConfig(repo_id=ds.repo_id, root=ds.root, output_dir=str(tmp_path / "m"), holdout_episodes=2)
+        )
+    with pytest.raises(FileExistsError, match="--resume"):
+        train_model(TrainModelConfig(repo_id=ds.repo_id, root=ds.root, output_dir=str(tiny_model)))
+
+
+def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path):
+    """dmd: one network per arm on the dcoda model's autoencoder; a resumed run continues from its checkpoint."""
+    from lerobot_dcoda.synthesis import make_synthesizer
+
+    out = tmp_path / "dmd"
+    common = ["--variant", "dmd", "--autoencoder", str(tiny_model), "--cache-dir", str(tiny_model / "cache")]
+    _train(lift_ball_dataset, out, *common, "--denoiser-steps", "40")
+    assert (out / "denoiser_left").is_dir() and (out / "denoiser_right").is_dir()
+    _train(lift_ball_dataset, out, *common, "--denoiser-steps", "60", "--resume")
+    steps = [r["step"] for r in _log(out) if r["stage"] == "denoiser_dmd" and "train_loss" in r]
+    assert steps == [10, 20, 30, 40, 50, 60]  # 40 steps, then 20 more: not restarted from 0
+    syn = make_synthesizer("dmd", model=str(out))
+    assert syn.evals_per_pair == 6
+    res = syn(_batch(lift_ball_dataset, n=2))
+    assert res.images["left"].shape == (2, 128, 128, 3)
+    with pytest.raises(ValueError, match="is a 'dmd' model"):
+        make_synthesizer("dcoda", model=str(out))
+
+
+def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path):
+    """`augment --synthesizer dcoda --model DIR`: twins written, model provenance (id, hash) recorded."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_dcoda.cli.main import main
+    from lerobot_dcoda.models.pipeline import directory_hash
+
+    ds = lift_ball_dataset
+    out = tmp_path / "aug"
+    rc = main(
+        ["augment", "--repo-id", ds.repo_id, "--root", ds.root, "--output-repo-id", "local/aug_dcoda",
+         "--output-root", str(out), "--synthesizer", "dcoda", "--model", str(tiny_model), "--augmented-only"]
+    )  # fmt: skip
+    assert rc == 0
+    meta = json.loads((out / "meta" / "dcoda.json").read_text())
+    assert meta["model"]["sha256"] == directory_hash(tiny_model) and meta["model"]["variant"] == "dcoda"
+    aug = LeRobotDataset("local/aug_dcoda", root=out)
+    src = LeRobotDataset(ds.repo_id, root=ds.root)
+    assert aug.meta.total_episodes == src.meta.total_episodes
+    assert aug.meta.total_frames == src.meta.total_frames
+    # a model trained for another robot is refused before any work
+    rc = main(
+        ["augment", "--repo-id", ds.repo_id, "--root", ds.root, "--output-root", str(tmp_path / "aug2"),
+         "--synthesizer", "dcoda", "--model", str(tmp_path / "nowhere")]
+    )  # fmt: skip
+    assert rc == 1 and not (tmp_path / "aug2").exists()
