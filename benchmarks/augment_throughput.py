@@ -8,8 +8,8 @@ synthesizer, originals + twins written), so its wall time includes start-up, dec
 contact detection, synthesis, encoding and LeRobot's aggregation, and ``os.wait4`` gives that child's
 own peak RSS (not the benchmark's, which holds the recorder's simulator).
 
-The issue's targets are stated for the learned ``dcoda`` model; it is not bundled yet, so this runs the
-default training-free ``warp`` synthesizer and says so in the output and the JSON.
+The issue's targets are stated for the learned ``dcoda`` model with the bundled checkpoint: the default
+(``--synthesizer dcoda``); ``--synthesizer warp`` measures the training-free reprojection instead.
 
     .venv/bin/python benchmarks/augment_throughput.py --episodes 10,50     # records ~8 min, augments after
 
@@ -38,10 +38,11 @@ REPO_ID = "local/bench_augment_lift_ball"
 TASK = "coordinated_lift_ball"
 TARGET_SECONDS_50 = 20 * 60
 TARGET_RSS_MB = 4096
-MODEL_NOTE = (
-    "the learned dcoda model is not bundled yet: measured with the default training-free `warp` synthesizer "
-    "(RGB-D reprojection); the model's numbers will differ"
-)
+MODEL_NOTES = {
+    "dcoda": "the learned joint two-arm model, bundled checkpoint (lerobot_dcoda/models/bundled/dcoda), CPU",
+    "dmd": "the per-arm baseline, bundled checkpoint, CPU",
+    "warp": "the training-free RGB-D reprojection",
+}
 
 
 def _valid(root: Path, episodes: int) -> bool:
@@ -101,13 +102,13 @@ def augment_in_child(src: Path, out: Path, synthesizer: str, log: Path) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", default="10,50", help="comma-separated dataset sizes, e.g. 10,50")
-    p.add_argument("--synthesizer", default="warp", help="default: warp (the learned model is not bundled yet)")
+    p.add_argument("--synthesizer", default="dcoda", help="default: dcoda with the bundled model")
     p.add_argument("--cache", default="/tmp/dcoda_bench_augment", help="where recorded datasets are kept for reuse")
     args = p.parse_args()
     sizes = sorted({int(x) for x in args.episodes.split(",") if x.strip()})
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    print(f"note: {MODEL_NOTE}", flush=True)
+    print(f"note: {MODEL_NOTES.get(args.synthesizer, args.synthesizer)}", flush=True)
 
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 
@@ -155,13 +156,13 @@ def main() -> None:
         f"peak RSS <= {TARGET_RSS_MB} MB (max {max(r['peak_rss_mb'] for r in runs):.0f} MB)"
         + (f", RSS {sizes[-1]} vs {sizes[0]} episodes x{rss_growth:.2f}" if rss_growth else "")
     )
-    print(f"note: {MODEL_NOTE}")
+    print(f"note: {MODEL_NOTES.get(args.synthesizer, args.synthesizer)}")
     write_result(
         "augment_throughput",
         {
             "task": TASK,
             "synthesizer": args.synthesizer,
-            "model_note": MODEL_NOTE,
+            "model_note": MODEL_NOTES.get(args.synthesizer, args.synthesizer),
             "episodes": largest["episodes"],
             "frames_per_s": largest["frames_per_s"],
             "peak_rss_mb": largest["peak_rss_mb"],

@@ -73,11 +73,15 @@ class AugmentConfig:
     # Output dataset; default repo id: <repo_id>_dcoda, default root: $HF_LEROBOT_HOME/<output_repo_id>.
     output_repo_id: str | None = None
     output_root: str | None = None
-    # Novel-view synthesizer: warp (training-free depth reprojection, needs wrist depth), identity
-    # (source images unchanged: relabelling alone), oracle (simulator datasets: true re-render).
-    synthesizer: str = "warp"
-    # The learned model for `dcoda`/`dmd` (not used by the training-free synthesizers, recorded anyway).
+    # Novel-view synthesizer: dcoda (the learned joint two-arm model), dmd (one model per arm, the paper's
+    # baseline), warp (training-free depth reprojection, needs wrist depth), identity (source images unchanged:
+    # relabelling alone), oracle (simulator datasets: true re-render).
+    synthesizer: str = "dcoda"
+    # The learned model for dcoda/dmd: "bundled" (inside the package; dmd: "bundled:dmd") or a directory
+    # written by `lerobot-dcoda train-model` (not used by the training-free synthesizers, recorded anyway).
     model: str = "bundled"
+    # Where the learned model samples: cpu, cuda, cuda:1 ...
+    device: str = "cpu"
     # Robot profile name or file; default: chosen from the dataset's robot_type.
     robot_profile: str | None = None
     # Replace every k-th state by its augmented twin (paper §III-D).

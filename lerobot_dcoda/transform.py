@@ -34,7 +34,7 @@ def _fill_nonfinite(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
 
 # Fields that say how a run is carried out, not what it computes: kept out of the recorded config so that a
 # resumed, overwritten, pushed or sharded run has the same provenance (and resume fingerprint) as a plain run.
-RUN_CONTROL_FIELDS = ("resume", "overwrite", "push_to_hub", "private", "num_shards", "shard_index")
+RUN_CONTROL_FIELDS = ("resume", "overwrite", "push_to_hub", "private", "num_shards", "shard_index", "device")
 
 
 def shard_episodes(episodes: list[int], num_shards: int, shard_index: int) -> list[int]:
@@ -160,7 +160,11 @@ class DCodaTransform:
         kin = BimanualKinematics(profile)
         from .synthesis.base import LEARNED
 
-        synth = make_synthesizer(c.synthesizer, **({"model": c.model} if c.synthesizer in LEARNED else {}))
+        learned = {}
+        if c.synthesizer in LEARNED:
+            model = "bundled:dmd" if c.synthesizer == "dmd" and c.model == "bundled" else c.model
+            learned = {"model": model, "device": c.device}
+        synth = make_synthesizer(c.synthesizer, **learned)
         if hasattr(synth, "check_dataset"):  # a learned model: refuse data it was not trained for, before any work
             shape = source.features[source.layout.left_wrist_key]["shape"]
             synth.check_dataset((int(shape[0]), int(shape[1])), [a.name for a in profile.arms], source.robot_type)

@@ -37,7 +37,7 @@ echo "Installed: $(.venv/bin/lerobot-dcoda --version) into .venv"
 
 if [ -z "${SKIP_MAIN_JOB:-}" ]; then
   # Main job on the embedded default: record a small demonstration dataset in the simulator, then
-  # augment it with D-CODA (training-free `warp` synthesizer until the bundled model lands).
+  # augment it with D-CODA: the bundled joint two-arm model (`dcoda`, the default synthesizer).
   HF_HUB_OFFLINE=1 .venv/bin/lerobot-dcoda record --task coordinated_lift_ball --num-episodes 3 \
     --repo-id local/dcoda_demo --root outputs/dcoda_demo --overwrite
   HF_HUB_OFFLINE=1 .venv/bin/lerobot-dcoda augment --repo-id local/dcoda_demo --root outputs/dcoda_demo \

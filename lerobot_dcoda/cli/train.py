@@ -24,7 +24,7 @@ from .args import normalize_args
 
 PREFIX = "--dcoda."
 CACHE_EXCLUDED = {"output_repo_id", "output_root", "resume", "overwrite", "push_to_hub", "private"}
-CACHE_EXCLUDED |= {"num_shards", "shard_index"}  # refused below; excluded so existing cache keys stay valid
+CACHE_EXCLUDED |= {"num_shards", "shard_index", "device"}  # refused below / how, not what: keys stay valid
 
 
 def _value(args: list[str], name: str) -> str | None:
@@ -86,6 +86,13 @@ def cache_key(cfg: AugmentConfig) -> str:
     for name in ("info.json", "stats.json", "tasks.parquet"):
         if (meta / name).exists():
             h.update((meta / name).read_bytes())
+    from ..synthesis.base import LEARNED
+
+    if cfg.synthesizer in LEARNED:  # a retrained / fine-tuned model is a different augmentation
+        from ..models.pipeline import directory_hash, resolve_model_path
+
+        model = cfg.model if cfg.model != "bundled" or cfg.synthesizer == "dcoda" else "bundled:dmd"
+        h.update(directory_hash(resolve_model_path(model)).encode())
     return h.hexdigest()[:16]
 
 

@@ -111,7 +111,8 @@ def train_autoencoder(
     ae, opt = accelerator.prepare(ae, opt)
     dev = accelerator.device
     ema.to(dev)
-    rng = np.random.default_rng(cfg.seed + step)
+    main = accelerator.is_main_process
+    rng = np.random.default_rng(cfg.seed + step + 1_000_003 * accelerator.process_index)  # ranks draw apart
     total = cfg.autoencoder_steps
     start = step  # the schedule's position survives a resume (``step`` itself moves on below)
     sched = torch.optim.lr_scheduler.LambdaLR(
@@ -146,9 +147,10 @@ def train_autoencoder(
         running.append(loss.item())
         if step % cfg.log_every == 0:
             bar.set_postfix(loss=f"{np.mean(running):.4f}")
-            _log(log, {"stage": "autoencoder", "step": step, "train_loss": float(np.mean(running))})
+            if main:
+                _log(log, {"stage": "autoencoder", "step": step, "train_loss": float(np.mean(running))})
             running = []
-        if step % cfg.save_every == 0 or step == total:
+        if (step % cfg.save_every == 0 or step == total) and main:
             model = accelerator.unwrap_model(ae)
             val = _ae_validation(model, ema, frames, val_idx, out / "samples" / f"autoencoder_{step:06d}.png")
             _log(
@@ -162,6 +164,7 @@ def train_autoencoder(
                 },
             )
             ck.save(step, {"autoencoder": model}, opt, {"autoencoder": ema}, {})
+    accelerator.wait_for_everyone()
     bar.close()
     model = accelerator.unwrap_model(ae)
     ema.copy_to(model.parameters())
@@ -258,7 +261,8 @@ def train_denoisers(
             min(1.0, (s + start + 1) / warm) * 0.5 * (1 + math.cos(math.pi * min(1.0, (s + start) / max(total, 1))))
         ),
     )
-    gen = torch.Generator().manual_seed(cfg.seed * 7919 + step)
+    main = accelerator.is_main_process
+    gen = torch.Generator().manual_seed(cfg.seed * 7919 + step + 1_000_003 * accelerator.process_index)
     train_idx = torch.nonzero(~pairs.holdout).flatten()
     val_idx = torch.nonzero(pairs.holdout).flatten()
     if not len(train_idx):
@@ -294,7 +298,7 @@ def train_denoisers(
             )
         return float((pred.cpu() - f_v).pow(2).mean())
 
-    if step == 0:
+    if step == 0 and main:
         _log(log, {"stage": f"denoiser_{cfg.variant}", "step": 0, "fixed_loss": fixed_loss()})
     bar = tqdm(total=total, initial=step, desc=f"denoiser ({cfg.variant})", disable=not cfg.progress)
     t0 = time.perf_counter()
@@ -333,9 +337,10 @@ def train_denoisers(
         running.append(loss.item())
         if step % cfg.log_every == 0:
             bar.set_postfix(loss=f"{np.mean(running):.4f}")
-            _log(log, {"stage": f"denoiser_{cfg.variant}", "step": step, "train_loss": float(np.mean(running))})
+            if main:
+                _log(log, {"stage": f"denoiser_{cfg.variant}", "step": step, "train_loss": float(np.mean(running))})
             running = []
-        if step % cfg.save_every == 0 or step == total:
+        if (step % cfg.save_every == 0 or step == total) and main:
             plain = {k: accelerator.unwrap_model(d) for k, d in dens.items()}
             val = _denoiser_validation(
                 cfg, plain, emas, ae, pairs, val_idx, out / "samples" / f"denoiser_{cfg.variant}_{step:06d}.png"
@@ -352,6 +357,7 @@ def train_denoisers(
                 },
             )
             ck.save(step, plain, opt, emas, {})
+    accelerator.wait_for_everyone()
     bar.close()
     plain = {k: accelerator.unwrap_model(d) for k, d in dens.items()}
     for k, d in plain.items():
@@ -444,7 +450,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
         ae = WristAutoencoder.from_pretrained(ae_dir).float()
     else:
         ae = train_autoencoder(cfg, frames, out, None if init is None else init.autoencoder.train(), accelerator)
-        ae.save_pretrained(ae_dir, safe_serialization=True)
+        if accelerator.is_main_process:
+            ae.save_pretrained(ae_dir, safe_serialization=True)
     ae = ae.to(accelerator.device).eval()
     for p in ae.parameters():
         p.requires_grad_(False)
@@ -452,6 +459,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
         return out
     # 2. pairs (cached: a resumed run does not warp again)
     cache = _pairs_cache(cfg, ae, out)
+    if not accelerator.is_main_process:  # the main process builds the cache, the others load it
+        accelerator.wait_for_everyone()
     if cache.exists():
         pairs = PairSet.load(cache)
     else:
@@ -468,6 +477,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
         tmp = cache.with_suffix(".tmp")
         pairs.save(tmp)
         tmp.rename(cache)  # atomic: a concurrent run never loads half a file
+    if accelerator.is_main_process:
+        accelerator.wait_for_everyone()
     # 3. denoiser(s)
     dens = train_denoisers(cfg, pairs, ae, out, init, accelerator)
     info = ModelInfo(
@@ -486,5 +497,7 @@ def train_model(cfg: TrainModelConfig) -> Path:
         },
     )
     model = SynthesisModel(info, ae, dens)
-    model.save_pretrained(out)
+    if accelerator.is_main_process:
+        model.save_pretrained(out)
+    accelerator.wait_for_everyone()
     return out
