@@ -223,3 +223,24 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path)
          "--synthesizer", "dcoda", "--model", str(tmp_path / "nowhere")]
     )  # fmt: skip
     assert rc == 1 and not (tmp_path / "aug2").exists()
+
+
+def test_fine_tune_from_a_trained_model(lift_ball_dataset, tiny_model, tmp_path):
+    """--init: the autoencoder, its latent scale and the residual scale stay those the denoiser was trained at."""
+    from lerobot_dcoda.models.pipeline import SynthesisModel
+
+    out = _train(
+        lift_ball_dataset, tmp_path / "ft", "--init", str(tiny_model), "--autoencoder-steps", "0",
+        "--denoiser-steps", "20", "--cache-dir", str(tmp_path / "cache"),
+    )  # fmt: skip
+    base, ft = SynthesisModel.from_pretrained(tiny_model), SynthesisModel.from_pretrained(out)
+    assert ft.info.residual_scale == base.info.residual_scale
+    assert ft.autoencoder.config.scaling_factor == base.autoencoder.config.scaling_factor
+    for a, b in zip(base.autoencoder.parameters(), ft.autoencoder.parameters(), strict=True):
+        torch.testing.assert_close(a, b)
+    moved = [
+        not torch.equal(a, b)
+        for a, b in zip(base.denoisers["joint"].parameters(), ft.denoisers["joint"].parameters(), strict=True)
+    ]
+    assert any(moved)  # the denoiser was trained further
+    assert ft.info.training["init"] == str(tiny_model)

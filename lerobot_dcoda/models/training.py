@@ -169,6 +169,8 @@ def train_autoencoder(
     model = accelerator.unwrap_model(ae)
     ema.copy_to(model.parameters())
     model.eval()
+    if init is not None:  # fine-tuning: the denoiser was trained on latents at the init's scale; keep it
+        return model
     # unit-scale latents for the diffusion model (LDM's scaling factor)
     sample = np.flatnonzero(~frames.holdout)[:: max(1, len(train_idx) // 256)]
     model.register_to_config(scaling_factor=1.0)
@@ -448,6 +450,10 @@ def train_model(cfg: TrainModelConfig) -> Path:
         ae = WristAutoencoder.from_pretrained(_autoencoder_dir(cfg.autoencoder)).float()
     elif (ae_dir / "config.json").exists() and cfg.resume:  # the autoencoder stage had finished
         ae = WristAutoencoder.from_pretrained(ae_dir).float()
+    elif init is not None and cfg.autoencoder_steps <= 0:
+        ae = init.autoencoder
+        if accelerator.is_main_process:
+            ae.save_pretrained(ae_dir, safe_serialization=True)
     else:
         ae = train_autoencoder(cfg, frames, out, None if init is None else init.autoencoder.train(), accelerator)
         if accelerator.is_main_process:
@@ -479,6 +485,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
         tmp.rename(cache)  # atomic: a concurrent run never loads half a file
     if accelerator.is_main_process:
         accelerator.wait_for_everyone()
+    if init is not None and init.info.variant == cfg.variant:
+        pairs.residual_scale = init.info.residual_scale  # the scale the init denoiser was trained at
     # 3. denoiser(s)
     dens = train_denoisers(cfg, pairs, ae, out, init, accelerator)
     info = ModelInfo(
