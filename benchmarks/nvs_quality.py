@@ -56,7 +56,7 @@ VARIANTS = {
 }
 # The learned models see what `augment` gives them on a real dataset: RGB-D frames and fixed-mount masks.
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
-MOUNT_MASK_VARIANTS = {"warp_mountmask", *LEARNED}
+MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_fill", "dcoda_1step", *LEARNED}
 EVALS: dict[str, int] = {}
 
 
@@ -231,6 +231,11 @@ def main() -> None:
     for name, model in (("dcoda", args.dcoda_model), ("dmd", args.dmd_model)):
         if model:
             VARIANTS[name] = (name, {"model": model})
+    if args.dcoda_model:
+        # the model only filling the warp's holes (LearnedConfig.keep_observed); and one DDIM step (the
+        # denoiser's x0 estimate from pure noise: the conditional mean, which PSNR favours over a sample)
+        VARIANTS["dcoda_fill"] = ("dcoda", {"model": args.dcoda_model, "keep_observed": True})
+        VARIANTS["dcoda_1step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 1})
 
     per_task = {}
     for task in args.tasks:
@@ -290,7 +295,7 @@ def main() -> None:
             },
             "sec_per_pair": {k: round(v, 5) for k, v in sec.items()},
             "evals_per_pair": {**{v: EVALS.get(v, 0) for v in variants}, "oracle": 0},
-            "models": {v: VARIANTS[v][1].get("model") for v in variants if v in LEARNED},
+            "models": {v: VARIANTS[v][1].get("model") for v in variants if "model" in VARIANTS[v][1]},
             "autoencoder_psnr": {t: per_task[t]["autoencoder_psnr"] for t in per_task},
             "per_task": per_task,
             "config": {"episodes": args.episodes, "seed": args.seed, "ranges": {r: RANGES[r] for r in args.ranges}},

@@ -121,7 +121,8 @@ def test_warp_needs_depth(tmp_path, capsys):
 
     root = tmp_path / "rgb"
     record(RecordConfig(num_episodes=1, repo_id="local/rgb", root=str(root), depth=False, sim_ground_truth=False))
-    rc = main(["augment", "--repo-id", "local/rgb", "--root", str(root), "--output-root", str(tmp_path / "o")])
+    args = ["augment", "--repo-id", "local/rgb", "--root", str(root), "--output-root", str(tmp_path / "o")]
+    rc = main([*args, "--synthesizer", "warp"])
     assert rc == 1
     assert "needs wrist depth" in capsys.readouterr().err
 

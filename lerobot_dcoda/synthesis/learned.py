@@ -37,6 +37,10 @@ class LearnedConfig(SynthesizerConfig):
     keep_gripper: bool = True
     # Use the depth warp as conditioning when the batch has depth (False: RGB-only conditioning).
     use_depth: bool = True
+    # With depth: keep the warp's observed (reprojected) pixels and take the model's output only where the warp
+    # had no source content (disocclusions, the image border). The model then only fills holes; off, it also
+    # corrects observed pixels (the other arm's motion, lighting) at its autoencoder's resolution.
+    keep_observed: bool = False
     # Refuse a model trained on another robot_type (its images are out of distribution): fine-tune it instead.
     strict_robot: bool = True
     # Torch threads for sampling (0: torch's default).
@@ -119,6 +123,10 @@ class _LearnedSynthesizer(Synthesizer):
                     out[a][sl] = ae.decode_images(z[:, i]).numpy()
         finally:
             torch.set_num_threads(old_threads)
+        if self.config.keep_observed and warped is not None and warped.valid is not None:
+            for a in arms:
+                v = warped.valid[a]
+                out[a][v] = warped.images[a][v]
         if self.config.keep_gripper:
             for a in arms:
                 m = masks.get(a)
