@@ -41,6 +41,7 @@ def _summary(log: Path) -> dict[str, dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("training_dir", help="the OUT of tools/train_bundled_model.sh (holds autoencoder/, dcoda/, dmd/)")
+    ap.add_argument("--variants", nargs="+", default=["dcoda", "dmd"])
     args = ap.parse_args()
     root = Path(args.training_dir)
     lines = [
@@ -50,7 +51,7 @@ def main() -> None:
         "",
     ]
     total = 0
-    for variant in ("dcoda", "dmd"):
+    for variant in args.variants:
         src = root / variant
         dst = BUNDLED_DIR / variant
         model = SynthesisModel.from_pretrained(src)
@@ -76,6 +77,7 @@ def main() -> None:
                     + ", ".join(f"{k} {v:.3f}" for k, v in s.items() if k not in ("steps", "sec"))
                 )
         lines.append("")
+    total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
     if total > LIMIT_MB * 1e6:
         raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
     lines.append(f"Total: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).")
