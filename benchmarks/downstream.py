@@ -110,45 +110,45 @@ PAPER = (
     "checkpoint every 2k up to 260k iterations, best of 25 validation episodes, 25 test episodes"
 )
 
+_CPU = BenchConfig(
+    name="cpu",
+    tasks=["coordinated_lift_ball", "coordinated_lift_tray", "dual_push_buttons"],
+    methods=list(METHODS),
+    seeds=[0, 1, 2],
+    demos=10,
+    image_size=128,
+    steps=1500,
+    batch_size=8,
+    eval_episodes=30,
+    eval_batch_size=1,
+    policy={"dim_model": 256, "dim_feedforward": 1024, "n_decoder_layers": 1},
+    device="cpu",
+    num_workers=0,
+    save_freq=500,
+    fine_tune_steps=300,
+    fine_tune_autoencoder_steps=0,
+    augment_workers=1,
+    reduced_vs_paper=[
+        "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
+        "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
+        "1500 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
+        "30 evaluation episodes per cell (paper 25 test episodes; issue asks >= 50 for the full config)",
+        "synthesis model: bundled, fine-tuned 300 denoiser steps on the 10 demos (paper: trained per task)",
+        "images kept at 128 px (the bundled synthesis model is trained at 128)",
+    ],
+)
+
 CONFIGS = {
     # Per cell on 2 cores: ~0.5 s per ACT step at 128 px dim 256 batch 8 on an idle machine (end_to_end.sh,
     # FACTS.md §5) and ~6 s per evaluation episode of an untrained policy (full-length episodes; rendering
     # dominates): 1500 steps + 30 episodes ~ 12.5 + 3 min + ~0.5 min start-up. Measured with 1 thread while
     # another training shared the cores: 1.0 s per step (1500 steps would then take 25 min) and 6.3 s per episode.
-    "cpu": BenchConfig(
-        name="cpu",
-        tasks=["coordinated_lift_ball", "coordinated_lift_tray", "dual_push_buttons"],
-        methods=list(METHODS),
-        seeds=[0, 1, 2],
-        demos=10,
-        image_size=128,
-        steps=1500,
-        batch_size=8,
-        eval_episodes=30,
-        eval_batch_size=1,
-        policy={"dim_model": 256, "dim_feedforward": 1024, "n_decoder_layers": 1},
-        device="cpu",
-        num_workers=0,
-        save_freq=500,
-        fine_tune_steps=300,
-        fine_tune_autoencoder_steps=0,
-        augment_workers=1,
-        reduced_vs_paper=[
-            "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
-            "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
-            "1500 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
-            "30 evaluation episodes per cell (paper 25 test episodes; issue asks >= 50 for the full config)",
-            "synthesis model: bundled, fine-tuned 300 denoiser steps on the 10 demos (paper: trained per task)",
-            "images kept at 128 px (the bundled synthesis model is trained at 128)",
-        ],
-    ),
-    "gpu": BenchConfig(
+    "cpu": _CPU,
+    # the paper's scale on a GPU: what differs from the CPU config
+    "gpu": dataclasses.replace(
+        _CPU,
         name="gpu",
-        tasks=["coordinated_lift_ball", "coordinated_lift_tray", "dual_push_buttons"],
-        methods=list(METHODS),
-        seeds=[0, 1, 2],
         demos=100,
-        image_size=128,
         steps=20000,
         batch_size=16,
         eval_episodes=50,
@@ -158,7 +158,6 @@ CONFIGS = {
         num_workers=4,
         save_freq=5000,
         fine_tune_steps=2000,
-        fine_tune_autoencoder_steps=0,
         augment_workers=8,
         reduced_vs_paper=[
             "20k ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
@@ -589,7 +588,7 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     print(table(rows, ["task"] + list(cfg.methods)))
     total = len(cfg.tasks) * len(cfg.methods) * n
     print(f"cells done: {total - len(data['missing'])}/{total}")
-    cell_s = [c["train_seconds"] + c["eval_seconds"] for c in data["cells"]]
+    cell_s = [c["train_seconds"] + c["eval_seconds"] for c in data["cells"] if "train_seconds" in c]
     if cell_s:
         print(f"cell time (train + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
               f"max {max(cell_s) / 60:.1f} min")  # fmt: skip

@@ -77,7 +77,7 @@ class AugmentConfig:
     # baseline), warp (training-free depth reprojection, needs wrist depth), identity (source images unchanged:
     # relabelling alone), oracle (simulator datasets: true re-render).
     synthesizer: str = "dcoda"
-    # The learned model for dcoda/dmd: "bundled" (inside the package; dmd: "bundled:dmd") or a directory
+    # The learned model for dcoda/dmd: "bundled" (the package's model of that synthesizer) or a directory
     # written by `lerobot-dcoda train-model` (not used by the training-free synthesizers, recorded anyway).
     model: str = "bundled"
     # Where the learned model samples: cpu, cuda, cuda:1 ...

@@ -162,8 +162,7 @@ class DCodaTransform:
 
         learned = {}
         if c.synthesizer in LEARNED:
-            model = "bundled:dmd" if c.synthesizer == "dmd" and c.model == "bundled" else c.model
-            learned = {"model": model, "device": c.device}
+            learned = {"model": c.model, "device": c.device}
         synth = make_synthesizer(c.synthesizer, **learned)
         if hasattr(synth, "check_dataset"):  # a learned model: refuse data it was not trained for, before any work
             shape = source.features[source.layout.left_wrist_key]["shape"]

@@ -73,7 +73,7 @@ def test_partial_results_are_reported(tmp_path, capsys):
         cdir = ds.cell_dir(work, "coordinated_lift_ball", method, seed)
         cdir.mkdir(parents=True)
         result = {"settings": ds.cell_settings(cfg, "coordinated_lift_ball", method, seed), "success_rate": rate}
-        result |= {"n_episodes": 30, "n_success": round(30 * rate), "train_seconds": 600.0, "eval_seconds": 100.0}
+        result |= {"n_episodes": 30, "n_success": round(30 * rate)}
         (cdir / "result.json").write_text(json.dumps(result))
     # a cell run with other settings does not count
     stale = ds.cell_dir(work, "coordinated_lift_ball", "dmd", 0)

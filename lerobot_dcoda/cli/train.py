@@ -91,8 +91,7 @@ def cache_key(cfg: AugmentConfig) -> str:
     if cfg.synthesizer in LEARNED:  # a retrained / fine-tuned model is a different augmentation
         from ..models.pipeline import directory_hash, resolve_model_path
 
-        model = cfg.model if cfg.model != "bundled" or cfg.synthesizer == "dcoda" else "bundled:dmd"
-        h.update(directory_hash(resolve_model_path(model)).encode())
+        h.update(directory_hash(resolve_model_path(cfg.model, cfg.synthesizer)).encode())
     return h.hexdigest()[:16]
 
 

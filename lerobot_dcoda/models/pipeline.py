@@ -47,12 +47,12 @@ def training_scheduler(num_train_timesteps: int = 1000) -> DDPMScheduler:
     )
 
 
-def resolve_model_path(model: str | Path) -> Path:
-    """``"bundled"`` (the checkpoint inside the package, one per variant) or a directory."""
-    if str(model) in {"bundled", "bundled:dcoda"}:
-        return BUNDLED_DIR / "dcoda"
-    if str(model) == "bundled:dmd":
-        return BUNDLED_DIR / "dmd"
+def resolve_model_path(model: str | Path, variant: str = "dcoda") -> Path:
+    """``"bundled"`` (the package's checkpoint of ``variant``), ``"bundled:<variant>"`` or a directory."""
+    if str(model) == "bundled":
+        return BUNDLED_DIR / variant
+    if str(model) in {f"bundled:{v}" for v in VARIANTS}:
+        return BUNDLED_DIR / str(model).split(":", 1)[1]
     path = Path(model).expanduser()
     if not (path / "model_index.json").is_file():
         if str(model).startswith("bundled"):
@@ -141,8 +141,10 @@ class SynthesisModel:
         return "denoiser" if key == "joint" else f"denoiser_{key}"
 
     @classmethod
-    def from_pretrained(cls, model: str | Path, device: str | torch.device = "cpu") -> SynthesisModel:
-        path = resolve_model_path(model)
+    def from_pretrained(
+        cls, model: str | Path, device: str | torch.device = "cpu", variant: str = "dcoda"
+    ) -> SynthesisModel:
+        path = resolve_model_path(model, variant)
         info = ModelInfo.read(path)
         ae = WristAutoencoder.from_pretrained(path / "autoencoder").float().to(device).eval()
         keys = ["joint"] if info.variant == "dcoda" else list(info.arms)

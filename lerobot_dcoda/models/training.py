@@ -27,17 +27,13 @@ import torch
 
 from ..configs import TrainModelConfig
 from ..synthesis.base import ARMS
+from ..synthesis.metrics import psnr as _psnr
 from .autoencoder import WristAutoencoder
 from .data import NotEnoughDataError, PairSet, build_pairs, load_frames
 from .denoiser import DCodaDenoiser, pose_features
 from .pipeline import ModelInfo, SynthesisModel, resolve_model_path, training_scheduler
 
 logger = logging.getLogger(__name__)
-
-
-def _psnr(a: torch.Tensor, b: torch.Tensor) -> float:
-    mse = (a.float() - b.float()).pow(2).mean().item()
-    return 10 * math.log10(255.0**2 / max(mse, 1e-10))
 
 
 def _save_grid(rows: list[np.ndarray], path: Path) -> None:
@@ -84,6 +80,23 @@ def _log(path: Path, record: dict) -> None:
         f.write(json.dumps(record) + "\n")
 
 
+class _LossMeter:
+    """Mean training loss over every ``log_every`` steps, to the progress bar and (main process) the log."""
+
+    def __init__(self, bar, log: Path, stage: str, log_every: int, main: bool) -> None:
+        self.bar, self.log, self.stage, self.every, self.main = bar, log, stage, log_every, main
+        self.losses: list[float] = []
+
+    def add(self, step: int, loss: float) -> None:
+        self.losses.append(loss)
+        if step % self.every == 0:
+            mean = float(np.mean(self.losses))
+            self.bar.set_postfix(loss=f"{mean:.4f}")
+            if self.main:
+                _log(self.log, {"stage": self.stage, "step": step, "train_loss": mean})
+            self.losses = []
+
+
 def train_autoencoder(
     cfg: TrainModelConfig, frames, out: Path, init: WristAutoencoder | None, accelerator
 ) -> WristAutoencoder:
@@ -122,7 +135,7 @@ def train_autoencoder(
     log = out / "train_log.jsonl"
     bar = tqdm(total=total, initial=step, desc="autoencoder", disable=not cfg.progress)
     t0 = time.perf_counter()
-    running: list[float] = []
+    meter = _LossMeter(bar, log, "autoencoder", cfg.log_every, main)
     while step < total:
         idx = rng.choice(train_idx, cfg.autoencoder_batch_size)
         arms = rng.integers(0, len(ARMS), len(idx))
@@ -144,12 +157,7 @@ def train_autoencoder(
         ema.step(accelerator.unwrap_model(ae).parameters())
         step += 1
         bar.update(1)
-        running.append(loss.item())
-        if step % cfg.log_every == 0:
-            bar.set_postfix(loss=f"{np.mean(running):.4f}")
-            if main:
-                _log(log, {"stage": "autoencoder", "step": step, "train_loss": float(np.mean(running))})
-            running = []
+        meter.add(step, loss.item())
         if (step % cfg.save_every == 0 or step == total) and main:
             model = accelerator.unwrap_model(ae)
             val = _ae_validation(model, ema, frames, val_idx, out / "samples" / f"autoencoder_{step:06d}.png")
@@ -304,7 +312,7 @@ def train_denoisers(
         _log(log, {"stage": f"denoiser_{cfg.variant}", "step": 0, "fixed_loss": fixed_loss()})
     bar = tqdm(total=total, initial=step, desc=f"denoiser ({cfg.variant})", disable=not cfg.progress)
     t0 = time.perf_counter()
-    running: list[float] = []
+    meter = _LossMeter(bar, log, f"denoiser_{cfg.variant}", cfg.log_every, main)
     while step < total:
         idx = train_idx[torch.randint(len(train_idx), (cfg.batch_size,), generator=gen)]
         src, base, valid, tgt, delta = _batch(pairs, idx, cfg.depth_dropout, gen)
@@ -336,12 +344,7 @@ def train_denoisers(
             emas[k].step(accelerator.unwrap_model(d).parameters())
         step += 1
         bar.update(1)
-        running.append(loss.item())
-        if step % cfg.log_every == 0:
-            bar.set_postfix(loss=f"{np.mean(running):.4f}")
-            if main:
-                _log(log, {"stage": f"denoiser_{cfg.variant}", "step": step, "train_loss": float(np.mean(running))})
-            running = []
+        meter.add(step, loss.item())
         if (step % cfg.save_every == 0 or step == total) and main:
             plain = {k: accelerator.unwrap_model(d) for k, d in dens.items()}
             val = _denoiser_validation(

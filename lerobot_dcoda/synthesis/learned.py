@@ -56,7 +56,7 @@ class DCodaConfig(LearnedConfig):
 class DmdConfig(LearnedConfig):
     """The per-arm baseline (Bimanual DMD): one independent model per arm."""
 
-    model: str = "bundled:dmd"
+    model: str = "bundled"
 
 
 class _LearnedSynthesizer(Synthesizer):
@@ -67,7 +67,7 @@ class _LearnedSynthesizer(Synthesizer):
         super().__init__(config)
         from ..models.pipeline import SynthesisModel
 
-        self.model = SynthesisModel.from_pretrained(self.config.model, device=self.config.device)
+        self.model = SynthesisModel.from_pretrained(self.config.model, device=self.config.device, variant=self.variant)
         if self.model.info.variant != self.variant:
             raise ValueError(
                 f"{self.config.model} is a {self.model.info.variant!r} model; the {self.name!r} synthesizer needs a "
