@@ -56,7 +56,7 @@ VARIANTS = {
 }
 # The learned models see what `augment` gives them on a real dataset: RGB-D frames and fixed-mount masks.
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
-MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_fill", "dcoda_1step", *LEARNED}
+MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_full", "dcoda_1step", *LEARNED}
 EVALS: dict[str, int] = {}
 
 
@@ -232,9 +232,10 @@ def main() -> None:
         if model:
             VARIANTS[name] = (name, {"model": model})
     if args.dcoda_model:
-        # the model only filling the warp's holes (LearnedConfig.keep_observed); and one DDIM step (the
-        # denoiser's x0 estimate from pure noise: the conditional mean, which PSNR favours over a sample)
-        VARIANTS["dcoda_fill"] = ("dcoda", {"model": args.dcoda_model, "keep_observed": True})
+        # the model also re-synthesising observed pixels (keep_observed off: the default until it measured
+        # worse); and one DDIM step (the denoiser's x0 estimate from pure noise: the conditional mean, which
+        # PSNR favours over a sample), hole-filling like the default
+        VARIANTS["dcoda_full"] = ("dcoda", {"model": args.dcoda_model, "keep_observed": False})
         VARIANTS["dcoda_1step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 1})
 
     per_task = {}

@@ -39,8 +39,11 @@ class LearnedConfig(SynthesizerConfig):
     use_depth: bool = True
     # With depth: keep the warp's observed (reprojected) pixels and take the model's output only where the warp
     # had no source content (disocclusions, the image border). The model then only fills holes; off, it also
-    # corrects observed pixels (the other arm's motion, lighting) at its autoencoder's resolution.
-    keep_observed: bool = False
+    # corrects observed pixels (the other arm's motion, lighting) at its autoencoder's resolution. On by
+    # default because it measured better: +0.9 dB PSNR / +0.08 SSIM mean over the 7 simulated tasks
+    # (benchmarks/results/nvs_quality.json, dcoda vs dcoda_full): the bundled autoencoder (~29 dB) blurs
+    # observed pixels more than reprojection errs. Without depth there is no warp and the flag does nothing.
+    keep_observed: bool = True
     # Refuse a model trained on another robot_type (its images are out of distribution): fine-tune it instead.
     strict_robot: bool = True
     # Torch threads for sampling (0: torch's default).
