@@ -121,7 +121,14 @@ _CPU = BenchConfig(
     batch_size=8,
     eval_episodes=30,
     eval_batch_size=1,
-    policy={"dim_model": 256, "dim_feedforward": 1024, "n_decoder_layers": 1},
+    # lr 1e-4 (paper 1e-5): at 1e-5, 1500 steps left ACT at l1 0.19 and 0/30 successes on lift-ball
+    policy={
+        "dim_model": 256,
+        "dim_feedforward": 1024,
+        "n_decoder_layers": 1,
+        "optimizer_lr": 1e-4,
+        "optimizer_lr_backbone": 1e-4,
+    },
     device="cpu",
     num_workers=0,
     save_freq=500,
@@ -131,6 +138,7 @@ _CPU = BenchConfig(
     reduced_vs_paper=[
         "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
         "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
+        "ACT lr 1e-4 for policy and backbone (paper 1e-5: too slow for 1500 steps, 0/30 on lift-ball)",
         "1500 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
         "30 evaluation episodes per cell (paper 25 test episodes; issue asks >= 50 for the full config)",
         "synthesis model: bundled, fine-tuned 300 denoiser steps on the 10 demos (paper: trained per task)",
@@ -506,7 +514,12 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
 
 def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int) -> dict:
     cdir = cell_dir(work, task.task, method, seed)
+    settings = cell_settings(cfg, task.task, method, seed)
+    marker = cdir / "settings.json"
+    if cdir.exists() and (not marker.is_file() or json.loads(marker.read_text()) != settings):
+        shutil.rmtree(cdir)  # trained under other settings: its checkpoints must not be resumed or reused
     cdir.mkdir(parents=True, exist_ok=True)
+    marker.write_text(json.dumps(settings, indent=2))
     (cdir / "result.json").unlink(missing_ok=True)
     dataset = task.dataset(method)
     t0 = time.perf_counter()
