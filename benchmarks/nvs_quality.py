@@ -20,10 +20,12 @@ gripper masks given (``sim_masks``: rendering them from the simulator's segmenta
 Variants: ``warp`` (static scene, the arm's gripper and, for contact-rich rows, the grasped object held
 fixed, simulator masks), ``warp_forward`` (same, colour splatting instead of backward sampling),
 ``warp_motion`` (also moves the other arm and the grasped object by their known kinematic motion),
-``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset),
-``dcoda`` / ``dmd`` (the learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones; they get
-what ``augment`` gives them: RGB-D frames and fixed-mount gripper masks). ``autoencoder_psnr``: the wrist
-autoencoder's reconstruction of the held-out source frames (the latent space's ceiling).
+``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset of another
+rig), ``warp_rendermask`` (static scene, the gripper model's rendered masks: what ``augment`` gives a dataset
+of the simulator's rig), ``dcoda`` / ``dmd`` (the learned models, ``--dcoda-model`` / ``--dmd-model``, default
+the bundled ones; they get what ``augment`` gives them: RGB-D frames and the rendered gripper masks).
+``autoencoder_psnr``: the wrist autoencoder's reconstruction of the held-out source frames (the latent
+space's ceiling).
 
     .venv/bin/python benchmarks/nvs_quality.py     # 3 tasks x 3 episodes: ~4 min on 2 CPU cores, recording included
     .venv/bin/python benchmarks/nvs_quality.py --episodes 5 --tasks coordinated_lift_ball coordinated_push_box
@@ -53,10 +55,12 @@ VARIANTS = {
     "warp_forward": ("warp", {"method": "forward"}),
     "warp_motion": ("warp", {"sim_scene_motion": True}),  # + the other arm's / grasped object's known motion
     "warp_mountmask": ("warp", {}),  # gripper mask from the fixed wrist mount (stable depth), as for real data
+    "warp_rendermask": ("warp", {}),  # the gripper model rendered per opening: augment's masks for this rig
 }
-# The learned models see what `augment` gives them on a real dataset: RGB-D frames and fixed-mount masks.
+# The learned models see what `augment` gives them: RGB-D frames and its gripper masks (rendered, this rig).
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
-MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_full", "dcoda_1step", *LEARNED}
+MOUNT_MASK_VARIANTS = {"warp_mountmask"}
+RENDER_MASK_VARIANTS = {"warp_rendermask", "dcoda_full", "dcoda_1step", *LEARNED}
 EVALS: dict[str, int] = {}
 
 
@@ -80,7 +84,12 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     from lerobot_dcoda.robots.poses import pose_error
     from lerobot_dcoda.robots.profile import load_profile
     from lerobot_dcoda.synthesis import SimContext, SynthesisBatch, make_synthesizer, sim_context_from_relabel
-    from lerobot_dcoda.synthesis.masks import episode_gripper_masks, mask_iou, segmentation_gripper_masks
+    from lerobot_dcoda.synthesis.masks import (
+        episode_gripper_masks,
+        gripper_masks_for,
+        mask_iou,
+        segmentation_gripper_masks,
+    )
     from lerobot_dcoda.synthesis.metrics import changed_pixels, psnr, ssim
 
     src = open_source(f"local/nvs_eval_{task}", root)
@@ -97,6 +106,8 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     oracle = make_synthesizer("oracle")
     out: dict = {"episodes": len(eps), "by_range": {}}
     mount_iou: list[float] = []
+    render_iou: list[float] = []
+    rendered = gripper_masks_for(prof, size, [], True, "render")
     ae_psnr: list[float] = []
     ceiling: list[float] = []
     for rname in ranges:
@@ -133,6 +144,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
             opening = {a: state[:, prof.arm(a).gripper_state_index] for a in arms}
             mount = episode_gripper_masks(depth_all, opening)
             mount_rows = {a: mount[a][rows] for a in arms}
+            render_rows = {a: rendered.for_frames(a, opening[a][rows], len(rows), depth=depth[a]) for a in arms}
             if rname == ranges[0] and "dcoda" in synths:  # the latent space's own ceiling (issue: >= 30 dB)
                 import torch
 
@@ -142,6 +154,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
                     ae_psnr.extend(psnr(recon[i], images[a][i]) for i in range(len(rows)))
             if rname == ranges[0]:
                 mount_iou += [mask_iou(mount_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
+                render_iou += [mask_iou(render_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
                 clean = oracle(
                     SynthesisBatch(
                         images,
@@ -160,8 +173,14 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
                     dict(pert),
                     dict(intr),
                     depth=dict(depth),
-                    gripper_masks=dict(mount_rows) if name in MOUNT_MASK_VARIANTS else dict(fixed),
-                    sim=ctx if name not in MOUNT_MASK_VARIANTS else None,
+                    gripper_masks=dict(
+                        mount_rows
+                        if name in MOUNT_MASK_VARIANTS
+                        else render_rows
+                        if name in RENDER_MASK_VARIANTS
+                        else fixed
+                    ),
+                    sim=None if name in MOUNT_MASK_VARIANTS | RENDER_MASK_VARIANTS else ctx,
                 )
                 t0 = time.perf_counter()
                 res = syn(batch)
@@ -198,6 +217,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     out["ceiling_psnr_dataset_vs_clean_render"] = round(float(np.median(ceiling)), 3) if ceiling else None
     out["autoencoder_psnr"] = round(float(np.median(ae_psnr)), 3) if ae_psnr else None
     out["mount_mask_iou_vs_segmentation"] = round(float(np.median(mount_iou)), 4) if mount_iou else None
+    out["render_mask_iou_vs_segmentation"] = round(float(np.median(render_iou)), 4) if render_iou else None
     env.close()
     return out
 
@@ -270,7 +290,7 @@ def main() -> None:
         print(
             f"\n{t}: {res['episodes']} held-out episodes; pairs per range {pairs}; ceiling (dataset frame vs "
             f"clean render) {res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount gripper mask IoU "
-            f"{res['mount_mask_iou_vs_segmentation']}"
+            f"{res['mount_mask_iou_vs_segmentation']}, rendered {res['render_mask_iou_vs_segmentation']}"
         )
         print(
             table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "depth err mm", "ms/pair"])
@@ -298,6 +318,10 @@ def main() -> None:
             "evals_per_pair": {**{v: EVALS.get(v, 0) for v in variants}, "oracle": 0},
             "models": {v: VARIANTS[v][1].get("model") for v in variants if "model" in VARIANTS[v][1]},
             "autoencoder_psnr": {t: per_task[t]["autoencoder_psnr"] for t in per_task},
+            "gripper_mask_iou": {
+                kind: {t: per_task[t][f"{kind}_mask_iou_vs_segmentation"] for t in per_task}
+                for kind in ("mount", "render")
+            },
             "per_task": per_task,
             "config": {"episodes": args.episodes, "seed": args.seed, "ranges": {r: RANGES[r] for r in args.ranges}},
         },

@@ -91,6 +91,10 @@ class AugmentConfig:
     rotation_bound: str = "code"
     # Contact decomposition method (`hybrid` = proprioceptive OR depth boundary; see lerobot_dcoda/contacts).
     contact_method: str = "hybrid"
+    # Gripper masks (the pixels a camera perturbation never moves): "auto" renders the rig's gripper model at
+    # each finger opening when the dataset's rig is the simulator's, else estimates them from the fixed wrist
+    # mount (needs wrist depth), else none; or force "render", "mount" or "none".
+    gripper_masks: str = "auto"
     # Source episodes to augment (default: all); all originals are always written unless augmented_only.
     episodes: list[int] | None = None
     augmented_only: bool = False
@@ -155,6 +159,8 @@ class TrainModelConfig:
     # Use this model directory's autoencoder as is (frozen) instead of training one.
     autoencoder: str | None = None
     robot_profile: str | None = None
+    # Gripper masks of the training pairs' warp, as in augment: auto | render | mount | none.
+    gripper_masks: str = "auto"
     # Episodes held out per dataset for the validation PSNR / sample grids.
     holdout_episodes: int = 1
     autoencoder_steps: int = 4000

@@ -87,6 +87,11 @@ class DCodaTransform:
     def __init__(self, cfg: AugmentConfig) -> None:
         if cfg.k < 1:
             raise ValueError(f"--k must be >= 1 (replace every k-th state), got {cfg.k}")
+        from .synthesis.masks import GRIPPER_MASK_MODES
+
+        if cfg.gripper_masks not in GRIPPER_MASK_MODES:
+            modes = ", ".join(GRIPPER_MASK_MODES)
+            raise ValueError(f"--gripper-masks must be one of {modes}, got {cfg.gripper_masks!r}")
         self.cfg = cfg
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
@@ -180,13 +185,14 @@ class DCodaTransform:
         calib = [_contact_inputs(source.read_episode(i), float(source.fps)) for i in selected[:3]]
         contact.fit(calib)
         env = self._sim_env(source) if synth.needs_sim else None
-        # warp keeps the gripper fixed: its fixed-mount masks come from the same calibration episodes, once.
+        # The synthesizers keep the gripper fixed: its masks are rendered from the rig's gripper model or
+        # estimated from the calibration episodes' fixed wrist mount, once (the simulator's own masks with env).
         mount_masks = None
-        if source.layout.has_depth and env is None:
-            from .contacts.masks import estimate_masks
-            from .synthesis.masks import MOUNT_MASK_PARAMS
+        if env is None:
+            from .synthesis.masks import gripper_masks_for
 
-            mount_masks = estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
+            h = int(source.features[source.layout.left_wrist_key]["shape"][0])
+            mount_masks = gripper_masks_for(profile, h, calib, source.layout.has_depth, c.gripper_masks)
         state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_invalid": 0}
 
         def augment_episode(ep):
@@ -287,7 +293,10 @@ class DCodaTransform:
                     a.name: None if a.gripper_state_index is None else state[rows, a.gripper_state_index]
                     for a in profile.arms
                 }
-                masks = {a: mount_masks.for_frames(a, opening[a], len(rows)) for a in arms}
+                masks = {
+                    a: mount_masks.for_frames(a, opening[a], len(rows), depth=None if depth is None else depth[a][rows])
+                    for a in arms
+                }
             batch = SynthesisBatch(
                 images={a: rgb[a][rows] for a in arms},
                 perturbations={a: rel.camera_perturbation[a][rows] for a in arms},

@@ -41,6 +41,11 @@ class GripperMasks:
     masks: dict[str, np.ndarray]
     source: str  # "depth", "rgb", "render" or "given"
     frames_per_bin: dict[str, list[int]]
+    # Rendered masks: the gripper's own depth ``float (B, H, W)`` per bin, so that a frame's mask can drop
+    # gripper pixels hidden behind something nearer (an object pushed against the fingers).
+    depth: dict[str, np.ndarray] | None = None
+    # A pixel is the gripper's when the frame's depth is within this of the gripper's own (metres).
+    depth_tol_m: float = 0.01
 
     def bin_of(self, opening: np.ndarray | None, n: int) -> np.ndarray:
         """Bin index of each frame's gripper opening (bin 0 for every frame without a gripper)."""
@@ -49,9 +54,18 @@ class GripperMasks:
         inner = self.bin_edges[1:-1]
         return np.searchsorted(inner, np.asarray(opening, dtype=float), side="right")
 
-    def for_frames(self, arm: str, opening: np.ndarray | None, n: int) -> np.ndarray:
-        """``bool (T, H, W)``: the mask of each frame, chosen by that frame's gripper opening."""
-        return self.masks[arm][self.bin_of(opening, n)]
+    def for_frames(self, arm: str, opening: np.ndarray | None, n: int, depth: np.ndarray | None = None) -> np.ndarray:
+        """``bool (T, H, W)``: the mask of each frame, chosen by that frame's gripper opening.
+
+        ``depth`` (the frames' wrist depth, ``(T, H, W)`` metres) refines rendered masks to the gripper
+        pixels actually seen: where the frame is nearer than the gripper, something occludes it.
+        """
+        b = self.bin_of(opening, n)
+        out = self.masks[arm][b]
+        if self.depth is not None and depth is not None:
+            d = np.asarray(depth, np.float32).reshape(out.shape)
+            out = out & (d > self.depth[arm][b] - self.depth_tol_m)
+        return out
 
     @classmethod
     def constant(cls, masks: dict[str, np.ndarray]) -> GripperMasks:

@@ -58,14 +58,14 @@ def load_frames(
     min_train_episodes: int = 1,
     robot_profile: str | None = None,
     max_episodes: int | None = None,
+    gripper_masks: str = "auto",
 ) -> WristFrames:
     """Decode the wrist cameras (and depth) of every episode of ``datasets`` (``(repo_id, root)`` pairs)."""
     from ..contacts.base import ContactInputs
-    from ..contacts.masks import estimate_masks
     from ..dataset.reader import open_source
     from ..robots.kinematics import BimanualKinematics
     from ..robots.profile import profile_for_robot_type
-    from ..synthesis.masks import MOUNT_MASK_PARAMS
+    from ..synthesis.masks import gripper_masks_for
 
     rgb: dict[str, list] = {a: [] for a in ARMS}
     depth: dict[str, list] = {a: [] for a in ARMS}
@@ -94,10 +94,9 @@ def load_frames(
         robot_types.append(src.robot_type or "")
         sources.append({"repo_id": repo_id, "root": str(root) if root else None, "episodes": len(eps)})
         decoded = [src.read_episode(i) for i in eps]
-        mount = None
-        if src.layout.has_depth:
-            calib = [ContactInputs.from_episode(ep, fps=float(src.fps)) for ep in decoded[:3]]
-            mount = estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
+        calib = [ContactInputs.from_episode(ep, fps=float(src.fps)) for ep in decoded[:3]] if decoded else []
+        h0 = decoded[0].left_rgb.shape[1] if decoded else 0
+        mount = gripper_masks_for(profile, h0, calib, src.layout.has_depth, gripper_masks) if decoded else None
         for j, ep in enumerate(decoded):
             st = np.asarray(ep.state, np.float64)
             if not np.isfinite(st).all():
@@ -121,7 +120,8 @@ def load_frames(
                 arm_p = profile.arm(a)
                 opening = None if arm_p.gripper_state_index is None else st[:, arm_p.gripper_state_index]
                 if mount is not None:
-                    masks[a].append(mount.for_frames(a, opening, len(ep)))
+                    d = (ep.left_depth if a == "left" else ep.right_depth) if src.layout.has_depth else None
+                    masks[a].append(mount.for_frames(a, opening, len(ep), depth=d))
                 else:
                     masks[a].append(np.zeros((len(ep), h, w), bool))
                 intrinsics[a] = dict(arm_p.wrist_camera.intrinsics)

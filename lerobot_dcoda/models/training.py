@@ -413,7 +413,15 @@ def _pairs_cache(cfg: TrainModelConfig, ae: WristAutoencoder, out: Path) -> Path
 
     h = hashlib.sha256(
         json.dumps(
-            [cfg.datasets(), cfg.delta_min, cfg.delta_max, cfg.pairs_per_frame, cfg.seed, cfg.holdout_episodes]
+            [
+                cfg.datasets(),
+                cfg.delta_min,
+                cfg.delta_max,
+                cfg.pairs_per_frame,
+                cfg.seed,
+                cfg.holdout_episodes,
+                cfg.gripper_masks,
+            ]
         ).encode()
     )
     for v in ae.state_dict().values():
@@ -442,7 +450,12 @@ def train_model(cfg: TrainModelConfig) -> Path:
     datasets = cfg.datasets()
     if not datasets:
         raise ValueError("give the training data: --repo-id ID [--root DIR] (or --repo-ids / --roots for several)")
-    frames = load_frames(datasets, holdout_episodes=cfg.holdout_episodes, robot_profile=cfg.robot_profile)
+    frames = load_frames(
+        datasets,
+        holdout_episodes=cfg.holdout_episodes,
+        robot_profile=cfg.robot_profile,
+        gripper_masks=cfg.gripper_masks,
+    )
     init = None
     if cfg.init:
         init = SynthesisModel.from_pretrained(resolve_model_path(cfg.init))

@@ -97,11 +97,11 @@ class _LearnedSynthesizer(Synthesizer):
         self.model.check_compatible((h, w), batch.arms, None, strict_robot=False)
         n = batch.batch_size
         seeds = rng.integers(0, 2**31 - 1, size=n)
-        masks = self._warp._gripper_masks(batch) if (batch.gripper_masks or batch.sim is not None) else {}
+        masks = self._warp.gripper_masks(batch) if (batch.gripper_masks or batch.sim is not None) else {}
         warped = None
         if batch.depth is not None and self.config.use_depth:
             wb = replace(batch, gripper_masks={a: m for a, m in masks.items() if m is not None} or None)
-            warped = self._warp._synthesize(wb, rng)
+            warped = self._warp.warp_batch(wb, rng)
         ae = self.model.autoencoder
         factor = ae.downsample_factor
         old_threads = torch.get_num_threads()

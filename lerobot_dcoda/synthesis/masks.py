@@ -8,17 +8,21 @@ fixed and inpainting holes from the background only gives 32.0 dB. A depth thres
 
 * :func:`segmentation_gripper_masks`: the simulator's per-pixel geom ids (exact, simulator datasets);
 * :func:`episode_gripper_masks`: from the fixed wrist mount, i.e. pixels whose depth stays constant over
-  an episode for a given gripper opening (``lerobot_dcoda.contacts.masks.estimate_masks``), for real data.
+  an episode for a given gripper opening (``lerobot_dcoda.contacts.masks.estimate_masks``), for real data;
+* :func:`rendered_gripper_masks`: the rig's gripper model rendered at each finger opening, for any dataset of
+  the simulator's rig (also RGB-only ones); :func:`gripper_masks_for` picks one of these for a dataset.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from typing import Any
 
 import mujoco
 import numpy as np
 
+from ..contacts.masks import GripperMasks
 from .base import ARMS
 
 
@@ -133,3 +137,116 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     """Intersection over union of two boolean masks (1.0 when both are empty)."""
     union = np.logical_or(a, b).sum()
     return float(np.logical_and(a, b).sum() / union) if union else 1.0
+
+
+# ------------------------------------------------------------------ rendered from the gripper model
+# Gripper openings the rendered masks are made at; a frame takes the mask of the nearest rendered opening.
+RENDER_OPENINGS = 21
+
+
+def rendered_gripper_masks(env: Any, n_openings: int = RENDER_OPENINGS, settle_steps: int = 15) -> GripperMasks:
+    """Per-arm masks of the gripper model, rendered at ``n_openings`` finger openings (the issue's render source).
+
+    Why this beats the fixed-mount estimate where it can be used: a wrist camera is rigidly mounted, so the
+    gripper's pixels depend only on how far the fingers are open, and the rig's own model says exactly which
+    pixels those are. The estimate from stable depth cannot tell the gripper from scenery that stays put in
+    the view (a table under a pushing gripper: IoU 0.34 on push_block). The fingers are driven to each
+    commanded opening with the arms at home (nothing sits between a camera and its gripper there), and the
+    opening they *reach* (``observation.state``'s gripper value) keys the mask.
+    """
+    env.reset(seed=0)
+    action = np.asarray(env.home_action(), dtype=np.float64)
+    grip = [7 * i + 6 for i in range(len(ARMS))]
+    reached: list[float] = []
+    masks: dict[str, list[np.ndarray]] = {arm: [] for arm in ARMS}
+    depth: dict[str, list[np.ndarray]] = {arm: [] for arm in ARMS}
+    for command in np.linspace(0.0, 1.0, n_openings):
+        action[grip] = command
+        for _ in range(settle_steps):
+            env.step(action)
+        state = env.joint_state()
+        reached.append(float(np.mean(state[grip])))
+        for arm in ARMS:
+            masks[arm].append(render_gripper_mask(env, arm))
+            depth[arm].append(env.render_camera(f"{arm}_wrist", depth=True)[..., 0])
+    order = np.argsort(reached)
+    centres = np.asarray(reached)[order]
+    edges = np.r_[0.0, (centres[1:] + centres[:-1]) / 2, 1.0]
+    out = {arm: np.stack(masks[arm])[order] for arm in ARMS}
+    dep = {arm: np.where(out[arm], np.stack(depth[arm])[order], 0.0).astype(np.float32) for arm in ARMS}
+    return GripperMasks(edges, out, "render", {arm: [1] * len(centres) for arm in ARMS}, depth=dep)
+
+
+def sim_rig_env(profile: Any, image_size: int, task: str | None = None) -> Any | None:
+    """A ``gym_dcoda`` env whose rig IS ``profile`` (same bases, mounts, intrinsics), or None when it is not.
+
+    Only then may its gripper model stand in for the dataset's gripper: a user's own UR5e with another
+    camera mount would get masks of the wrong pixels.
+    """
+    from ..robots.profile import profile_from_rig_description, profiles_equal
+
+    try:
+        import gym_dcoda
+    except ImportError:  # the simulator is an optional part of an install
+        return None
+    if task is None:
+        task = next(iter(gym_dcoda.TASKS))
+    probe = gym_dcoda.make_env(
+        task, wrist_size=int(profile.arm("left").wrist_camera.intrinsics["height"]), front_size=32, render_images=False
+    )
+    try:
+        measured = profile_from_rig_description(probe.rig_description(), description=profile.description)
+        same = not profiles_equal(profile, measured, atol=1e-6)
+    finally:
+        probe.close()
+    if not same:
+        return None
+    return gym_dcoda.make_env(task, wrist_size=image_size, front_size=32, render_images=False)
+
+
+GRIPPER_MASK_MODES = ("auto", "render", "mount", "none")
+# Rendered masks per (profile, image size): one render sweep per process (train-model reads many datasets).
+_RENDERED: dict[tuple[str, int], GripperMasks | None] = {}
+
+
+def gripper_masks_for(
+    profile: Any, image_size: int, calib: Sequence[Any], has_depth: bool, mode: str = "auto"
+) -> GripperMasks | None:
+    """The gripper masks a dataset's synthesis uses (``augment --gripper-masks``, ``train-model``).
+
+    ``auto``: rendered from the gripper model when the dataset's rig is the simulator's
+    (:func:`sim_rig_env`), else estimated from the fixed wrist mount when the dataset has wrist depth
+    (``calib``: the calibration episodes' ``ContactInputs``), else none (the synthesizers then treat
+    gripper pixels as scenery).
+    """
+    from ..contacts.masks import estimate_masks
+
+    if mode not in GRIPPER_MASK_MODES:
+        raise ValueError(f"gripper masks must be one of {', '.join(GRIPPER_MASK_MODES)}, not {mode!r}")
+    if mode == "none":
+        return None
+    if mode in ("auto", "render"):
+        key = (json.dumps(profile.to_dict(), sort_keys=True), int(image_size))
+        if key not in _RENDERED:
+            env = sim_rig_env(profile, image_size)
+            _RENDERED[key] = None
+            if env is not None:
+                try:
+                    _RENDERED[key] = rendered_gripper_masks(env)
+                finally:
+                    env.close()
+        if _RENDERED[key] is not None:
+            return _RENDERED[key]
+        if mode == "render":
+            raise ValueError(
+                f"--gripper-masks render needs a renderable gripper model, but robot profile {profile.name!r} is "
+                "not the simulator's rig (gym_dcoda). Use --gripper-masks mount (needs wrist depth) or none."
+            )
+    if has_depth:
+        return estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
+    if mode == "mount":
+        raise ValueError(
+            "--gripper-masks mount estimates the masks from stable wrist depth, but the dataset has none. "
+            "Use --gripper-masks none (or render, for the simulator's rig)."
+        )
+    return None

@@ -276,7 +276,11 @@ class WarpSynthesizer(Synthesizer):
     needs_depth = True
     config: WarpConfig
 
-    def _gripper_masks(self, batch: SynthesisBatch) -> dict[str, np.ndarray | None]:
+    def gripper_masks(self, batch: SynthesisBatch) -> dict[str, np.ndarray | None]:
+        """Each arm's mask of the pixels that move with its camera: given, else the simulator's segmentation.
+
+        Public because the learned synthesizers condition on this same warp and keep the same pixels fixed.
+        """
         given = batch.gripper_masks or {}
         missing = [a for a in batch.arms if a not in given]
         masks: dict[str, np.ndarray | None] = {a: given[a] for a in batch.arms if a in given}
@@ -302,9 +306,14 @@ class WarpSynthesizer(Synthesizer):
         return masks
 
     def _synthesize(self, batch: SynthesisBatch, rng: np.random.Generator) -> SynthesisResult:
+        return self.warp_batch(batch, rng)
+
+    def warp_batch(self, batch: SynthesisBatch, rng: np.random.Generator) -> SynthesisResult:
+        """The warp of a checked batch (``__call__`` checks; the learned synthesizers call this directly on the
+        batch they were given, whose checks their own ``__call__`` made)."""
         self.config.validate()
         assert batch.depth is not None  # checked by Synthesizer.check
-        masks = self._gripper_masks(batch)
+        masks = self.gripper_masks(batch)
         labels, motions = batch.part_labels, batch.part_motions
         if labels is None and self.config.sim_scene_motion and batch.sim is not None:
             labels, motions = sim_part_motion(batch.sim, batch.arms)

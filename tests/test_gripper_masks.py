@@ -1,0 +1,85 @@
+"""Gripper masks rendered from the rig's gripper model vs the simulator's own segmentation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lerobot_dcoda.contacts.masks import GripperMasks
+from lerobot_dcoda.robots.profile import load_profile
+from lerobot_dcoda.synthesis.masks import gripper_masks_for, mask_iou, segmentation_gripper_masks
+
+
+def test_rendered_masks_match_the_simulators_segmentation(tmp_path) -> None:
+    """Recorded push-block frames (fingers open, then closed and pushing the block, which hides part of them):
+    the rendered mask of each frame's opening, refined by its depth, is the gripper the simulator itself sees.
+    (The fixed-mount estimate scores a median IoU of ~0.4 here: the table under the gripper stays put too.)"""
+    import gym_dcoda
+    from lerobot_dcoda.configs import RecordConfig
+    from lerobot_dcoda.dataset.reader import open_source
+    from lerobot_dcoda.dataset.record import record
+
+    cfg = RecordConfig(task="push_block", num_episodes=1, repo_id="local/test_push_block", root=str(tmp_path / "pb"))
+    record(cfg)
+    src = open_source(cfg.repo_id, cfg.root)
+    prof = load_profile("dcoda_bimanual_ur5e")
+    masks = gripper_masks_for(prof, 128, [], True, "render")
+    assert masks is not None and masks.source == "render"
+    ep = src.read_episode(0)
+    rows = np.arange(0, len(ep), 3)
+    env = gym_dcoda.make_env("push_block", wrist_size=128, front_size=32, depth=True)
+    try:
+        truth = segmentation_gripper_masks(env, np.asarray(ep.frames["sim.state"], np.float64)[rows])
+    finally:
+        env.close()
+    state = np.asarray(ep.state)
+    openings = []
+    for arm in ("left", "right"):
+        g = state[rows, prof.arm(arm).gripper_state_index]
+        openings.append(g)
+        depth = np.asarray(ep.left_depth if arm == "left" else ep.right_depth)[rows]
+        got = masks.for_frames(arm, g, len(rows), depth=depth)
+        iou = np.array([mask_iou(got[i], truth[arm][i]) for i in range(len(rows))])
+        assert np.median(iou) > 0.95, (arm, np.median(iou))  # measured 0.98 / 0.99
+        assert iou.min() > 0.75, (arm, iou.min())  # measured 0.84: fingers squeezed against the block
+    assert max(o.max() for o in openings) > 0.5, "the episode should close a gripper (else this tests one bin)"
+    # the fingers' pixels grow as they close: the masks really depend on the opening
+    area = masks.masks["left"].sum(axis=(1, 2))
+    assert area[-1] > 1.5 * area[0]
+
+
+def test_depth_drops_occluded_gripper_pixels() -> None:
+    m = np.zeros((1, 4, 4), bool)
+    m[0, 2:] = True
+    masks = GripperMasks(
+        np.array([0.0, 1.0]),
+        {"left": m, "right": m},
+        "render",
+        {"left": [1], "right": [1]},
+        depth={"left": np.where(m, 0.1, 0.0).astype(np.float32), "right": np.where(m, 0.1, 0.0).astype(np.float32)},
+    )
+    frame = np.full((1, 4, 4), 0.1, np.float32)
+    frame[0, 3, 0] = 0.05  # an object 5 cm nearer than the finger hides that pixel
+    got = masks.for_frames("left", np.zeros(1), 1, depth=frame)
+    assert got.sum() == m.sum() - 1 and not got[0, 3, 0]
+    assert masks.for_frames("left", np.zeros(1), 1).sum() == m.sum()  # without depth: the model's mask
+
+
+def test_mask_modes_refuse_what_cannot_work() -> None:
+    aloha = load_profile("aloha_viperx_gym_sim")
+    with pytest.raises(ValueError, match="not the simulator's rig"):
+        gripper_masks_for(aloha, 128, [], True, "render")
+    with pytest.raises(ValueError, match="has none"):
+        gripper_masks_for(aloha, 128, [], False, "mount")
+    with pytest.raises(ValueError, match="must be one of"):
+        gripper_masks_for(aloha, 128, [], True, "sam")
+    assert gripper_masks_for(aloha, 128, [], False, "auto") is None  # RGB-only, no model: no masks
+    assert gripper_masks_for(aloha, 128, [], True, "none") is None
+
+
+def test_augment_refuses_an_unknown_mask_mode() -> None:
+    from lerobot_dcoda.configs import AugmentConfig
+    from lerobot_dcoda.transform import DCodaTransform
+
+    with pytest.raises(ValueError, match="--gripper-masks must be one of"):
+        DCodaTransform(AugmentConfig(repo_id="x", gripper_masks="sam2"))
