@@ -2,11 +2,23 @@
 against the simulator's ground truth (``sim.contact``: a gripper touches a task object) on every task.
 
     python benchmarks/contacts.py [--episodes 5] [--seed 0] [--tasks a,b] [--data /tmp/dcoda_contacts/data]
+                                  [--masks mount|render]
 
 Episodes are recorded with ``lerobot-dcoda record`` into ``--data`` (reused when already there) and
 decoded once into a cache next to them. Scores are frame-level and pooled over episodes; ``f1`` is
 per frame AND arm (each arm's flag against that arm's truth), ``f1_combined`` is D-CODA's
 decomposition (contact-rich if either arm touches). Writes ``benchmarks/results/contacts.json``.
+
+``--masks render`` gives every image method the gripper masks rendered from the simulator rig's gripper
+model (``synthesis.masks.gripper_masks_for``, 21 finger openings) instead of letting it estimate them from
+the fixed wrist mount, and writes ``contacts_render_masks.json``. Measured with the methods' defaults: depth
+improves (mean F1 0.48 -> 0.68, push block 0.62 -> 0.92), depth_boundary and hybrid lose dual_push_buttons
+(0.99 -> 0.0): their thresholds sit above the non-contact score the mount masks give (~0.005 of the image),
+which is ~0 with rendered masks, where a button press scores ~0.002. Re-tuned on these episodes (an ad-hoc sweep
+of threshold, tolerance, ring, per-frame depth-cut masks, 3 or 21 trust bins) no setting keeps every task:
+the best hybrid lifts push box 0.81 -> 0.90 but drops lift ball, push buttons and lift drawer to 0.91-0.94
+(held-out 0.89-0.94).
+So the default keeps estimating mount masks.
 """
 
 from __future__ import annotations
@@ -83,9 +95,29 @@ def tolerant_scores(pred: np.ndarray, truth: np.ndarray, gap: int = 2, slack: in
     return precision_recall_f1(np.concatenate(pr_all)[k], np.concatenate(gt_all)[k])
 
 
-def evaluate(method: str, inputs: list[ContactInputs], truth: list[np.ndarray]) -> dict:
+def rendered_masks(inputs: list[ContactInputs]):
+    """The simulator rig's gripper masks at the recorded wrist size (the benchmark records with gym_dcoda)."""
+    from lerobot_dcoda.robots.profile import load_profile
+    from lerobot_dcoda.synthesis.masks import gripper_masks_for
+
+    size = int(inputs[0].depth["left"].shape[1])  # type: ignore[index]
+    return gripper_masks_for(load_profile("dcoda_bimanual_ur5e"), size, [], True, "render")
+
+
+def make_method(method: str, masks=None):
+    """``method`` with its defaults; ``masks`` (GripperMasks) replace its own mount-mask calibration."""
+    import copy
+
+    if masks is None or method == "proprio":
+        return get_method(method)
+    if method == "hybrid":
+        return get_method(method, depth_params={"masks": copy.deepcopy(masks)})
+    return get_method(method, masks=copy.deepcopy(masks))
+
+
+def evaluate(method: str, inputs: list[ContactInputs], truth: list[np.ndarray], masks=None) -> dict:
     t0 = time.perf_counter()
-    m = get_method(method).fit(inputs)
+    m = make_method(method, masks).fit(inputs)
     preds = [m.detect(ep).per_arm for ep in inputs]
     seconds = time.perf_counter() - t0
     pred, gt = np.concatenate(preds), np.concatenate(truth)
@@ -133,6 +165,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--heldout-seed", type=int, default=1000, help="also score the default on these episodes")
     ap.add_argument("--heldout-episodes", type=int, default=3, help="0 skips the held-out check")
     ap.add_argument("--data", type=Path, default=DATA)
+    ap.add_argument(
+        "--masks",
+        choices=("mount", "render"),
+        default="mount",
+        help="gripper masks of the image methods: estimated per dataset, or rendered from the rig's model",
+    )
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     tasks, methods = args.tasks.split(","), args.methods.split(",")
@@ -144,8 +182,9 @@ def main(argv: list[str] | None = None) -> int:
         gt = np.concatenate(truth)
         frames[task], contact_frac[task] = int(len(gt)), float(gt.mean())
         proprio_meas[task] = proprio_measurements(inputs, truth)
+        masks = rendered_masks(inputs) if args.masks == "render" else None
         for m in methods:
-            res[m][task] = evaluate(m, inputs, truth)
+            res[m][task] = evaluate(m, inputs, truth, masks)
             print(f"{task:28s} {m:16s} F1 {res[m][task]['f1']:.3f}", file=sys.stderr)
     rows = [
         [m, t, *(f"{res[m][t][k]:.3f}" for k in ("precision", "recall", "f1", "f1_combined", "f1_tolerant")),
@@ -163,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.heldout_episodes > 0:
         for task in tasks:
             inputs, truth = dataset(task, args.heldout_episodes, args.data, args.heldout_seed)
-            heldout[task] = evaluate(DEFAULT_METHOD, inputs, truth)
+            masks = rendered_masks(inputs) if args.masks == "render" else None
+            heldout[task] = evaluate(DEFAULT_METHOD, inputs, truth, masks)
         rows = [[t, *(f"{heldout[t][k]:.3f}" for k in ("precision", "recall", "f1", "f1_combined"))] for t in tasks]
         print(f"\nheld-out episodes (seed {args.heldout_seed}+, {args.heldout_episodes} per task), {DEFAULT_METHOD}:")
         print(table(rows, ["task", "precision", "recall", "F1 (per arm)", "F1 (either arm)"]))
@@ -175,8 +215,10 @@ def main(argv: list[str] | None = None) -> int:
                 for k in ("f1", "precision", "recall", "f1_combined", "precision_combined", "recall_combined",
                           "f1_tolerant", "ms_per_frame")}  # fmt: skip
         write_result(
-            "contacts",
+            "contacts" if args.masks == "mount" else "contacts_render_masks",
             {
+                "gripper_masks": args.masks,
+                "data": str(args.data),
                 **pick,
                 "default_method": DEFAULT_METHOD,
                 "default_meets_0_95_on": [t for t in tasks if t not in failing],
