@@ -1,13 +1,18 @@
 """Benchmark of the contact decomposition (issue 3 item 4): precision / recall / F1 of every method
 against the simulator's ground truth (``sim.contact``: a gripper touches a task object) on every task.
 
-    python benchmarks/contacts.py [--episodes 5] [--seed 0] [--tasks a,b] [--data /tmp/dcoda_contacts/data]
-                                  [--masks mount|render]
+    python benchmarks/contacts.py [--episodes 5] [--seed 0] [--heldout-episodes 3] [--heldout-seed 1000]
+                                  [--tasks a,b] [--data /tmp/dcoda_contacts/data_step] [--masks mount|render]
 
 Episodes are recorded with ``lerobot-dcoda record`` into ``--data`` (reused when already there) and
-decoded once into a cache next to them. Scores are frame-level and pooled over episodes; ``f1`` is
-per frame AND arm (each arm's flag against that arm's truth), ``f1_combined`` is D-CODA's
-decomposition (contact-rich if either arm touches). Writes ``benchmarks/results/contacts.json``.
+decoded once into a cache next to them. The ground truth is part of the recording, so the cache is keyed
+by its definition (``gym_dcoda.CONTACT_TRUTH``): the default folder is ``/tmp/dcoda_contacts/data_<it>``
+and a folder remembers the definition it was recorded under (``contact_truth.txt``); a folder recorded
+under another one, or holding recordings of unknown origin, is refused rather than silently scored.
+
+Scores are frame-level and pooled over episodes; ``f1`` is per frame AND arm (each arm's flag against that
+arm's truth), ``f1_combined`` is D-CODA's decomposition (contact-rich if either arm touches). Writes
+``benchmarks/results/contacts.json``.
 
 ``--masks render`` gives every image method the gripper masks rendered from the simulator rig's gripper
 model (``synthesis.masks.gripper_masks_for``, 21 finger openings) instead of letting it estimate them from
@@ -17,7 +22,7 @@ improves (mean F1 0.48 -> 0.68, push block 0.62 -> 0.92), depth_boundary and hyb
 which is ~0 with rendered masks, where a button press scores ~0.002. Re-tuned on these episodes (an ad-hoc sweep
 of threshold, tolerance, ring, per-frame depth-cut masks, 3 or 21 trust bins) no setting keeps every task:
 the best hybrid lifts push box 0.81 -> 0.90 but drops lift ball, push buttons and lift drawer to 0.91-0.94
-(held-out 0.89-0.94).
+(held-out 0.89-0.94). (Measured before hybrid filled co-motion gaps, which lifted push box to 0.96 with mount masks.)
 So the default keeps estimating mount masks.
 """
 
@@ -36,6 +41,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from _common import table, write_result  # noqa: E402
 
+from gym_dcoda import CONTACT_TRUTH  # noqa: E402
 from lerobot_dcoda.contacts import (  # noqa: E402
     DEFAULT_METHOD,
     ContactInputs,
@@ -45,7 +51,28 @@ from lerobot_dcoda.contacts import (  # noqa: E402
 from lerobot_dcoda.contacts.temporal import runs  # noqa: E402
 
 METHODS = ("proprio", "depth", "depth_boundary", "comotion", "ssim", "hybrid")
-DATA = Path("/tmp/dcoda_contacts/data")
+DATA = Path("/tmp/dcoda_contacts") / f"data_{CONTACT_TRUTH}"
+TRUTH_STAMP = "contact_truth.txt"
+
+
+def check_truth(data: Path) -> None:
+    """Refuse ``data`` unless its recordings carry the current ground truth; stamp a folder with none yet."""
+    stamp = data / TRUTH_STAMP
+    if stamp.is_file():
+        found = stamp.read_text().strip()
+        if found != CONTACT_TRUTH:
+            raise SystemExit(
+                f"{data} was recorded with contact ground truth {found!r}, the simulator now records "
+                f"{CONTACT_TRUTH!r}: delete it or pass another --data (default: {DATA})."
+            )
+        return
+    if any(data.glob("*/meta/info.json")):
+        raise SystemExit(
+            f"{data} holds recordings but no {TRUTH_STAMP}: their contact ground truth is unknown. Delete them, "
+            f"or, if they were recorded with {CONTACT_TRUTH!r}, write that into {stamp}."
+        )
+    data.mkdir(parents=True, exist_ok=True)
+    stamp.write_text(CONTACT_TRUTH + "\n")
 
 
 def dataset(task: str, n: int, data: Path, seed: int = 0) -> tuple[list[ContactInputs], list[np.ndarray]]:
@@ -174,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     tasks, methods = args.tasks.split(","), args.methods.split(",")
-    args.data.mkdir(parents=True, exist_ok=True)
+    check_truth(args.data)
     res: dict[str, dict[str, dict]] = {m: {} for m in methods}
     frames, contact_frac, proprio_meas = {}, {}, {}
     for task in tasks:
@@ -219,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
             {
                 "gripper_masks": args.masks,
                 "data": str(args.data),
+                "contact_truth": CONTACT_TRUTH,
                 **pick,
                 "default_method": DEFAULT_METHOD,
                 "default_meets_0_95_on": [t for t in tasks if t not in failing],
@@ -243,7 +271,9 @@ def main(argv: list[str] | None = None) -> int:
                     "the proprioceptive gripper-holding cue is exact for grasps (tray, rope), the depth-boundary "
                     "test sees open-fingered squeezes, side contacts and fingertip presses (ball, drawer, buttons), "
                     "co-motion sees pushes with closed fingers (push box, push block), whose contact is hidden "
-                    "behind the gripper and chatters frame to frame in the ground truth (see f1_tolerant)"
+                    "behind the gripper and chatters frame to frame in the ground truth (see f1_tolerant); the "
+                    "co-motion cue itself drops out for a few frames mid-push, so hybrid fills its gaps of up to "
+                    "comotion_fill_gap frames (6, chosen on these training episodes: push box 0.81 -> 0.96)"
                 ),
             },
         )

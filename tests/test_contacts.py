@@ -22,7 +22,7 @@ from lerobot_dcoda.contacts import (
 from lerobot_dcoda.contacts.depth import fill_mask, zscore_keep
 from lerobot_dcoda.contacts.proprio import gripper_holding
 from lerobot_dcoda.contacts.ssim import masked_ssim
-from lerobot_dcoda.contacts.temporal import debounce, hysteresis
+from lerobot_dcoda.contacts.temporal import debounce, fill_gaps, hysteresis, runs
 
 H = W = 64
 FAR = 0.5  # background depth (m)
@@ -82,6 +82,10 @@ def test_scores_and_temporal_helpers():
     flick = np.array([0, 0, 1, 0, 0, 1, 1, 1, 0, 1, 1, 1], bool)
     assert debounce(flick, 2).tolist() == [0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1]
     assert hysteresis(np.array([0.0, 0.6, 0.4, 0.35, 0.1, 0.4]), on=0.5, off=0.3).tolist() == [0, 1, 1, 1, 0, 0]
+    gappy = np.array([0, 1, 0, 0, 1, 0, 0, 0, 1, 0], bool)  # interior gaps of 2 and 3, edge gaps kept
+    assert fill_gaps(gappy, 2).tolist() == [0, 1, 1, 1, 1, 0, 0, 0, 1, 0]
+    assert fill_gaps(gappy, 3).tolist() == [0, 1, 1, 1, 1, 1, 1, 1, 1, 0]
+    assert fill_gaps(gappy, 0).tolist() == gappy.tolist()
     with pytest.raises(ValueError):
         hysteresis(np.zeros(3), on=0.1, off=0.2)
     assert zscore_keep(np.r_[np.full(50, 0.1), 5.0], 2.2).sum() == 50
@@ -232,3 +236,46 @@ def test_recorded_wrist_views_give_a_fixed_gripper_mask(lift_ball_source):
     rgb_only = ContactInputs(ep.state, ep.action, ep.arms, rgb=ep.rgb)
     with pytest.raises(ContactInputError, match="needs wrist depth"):
         detect_contacts(rgb_only, "depth")
+
+
+@pytest.fixture(scope="module", params=["coordinated_push_box", "push_block"])
+def push_episode(request, tmp_path_factory):
+    """One recorded push (seed 1: the co-motion cue drops out mid-push on both tasks; on push block it also
+    fires on two single frames of the approach, 7 and 17 frames before the push), as contact inputs and the
+    simulator's per-arm ground truth."""
+    from lerobot_dcoda.configs import RecordConfig
+    from lerobot_dcoda.dataset.reader import open_source
+    from lerobot_dcoda.dataset.record import record
+
+    root = tmp_path_factory.mktemp("datasets") / request.param
+    cfg = RecordConfig(
+        task=request.param, num_episodes=1, seed=1, repo_id=f"local/test_{request.param}", root=str(root)
+    )
+    record(cfg)
+    src = open_source(cfg.repo_id, root)
+    ep = src.read_episode(0)
+    return request.param, ContactInputs.from_episode(ep, fps=float(src.fps)), ep.frames["sim.contact"] > 0.5
+
+
+def test_hybrid_fills_short_comotion_gaps_inside_a_push(push_episode):
+    task, ep, gt = push_episode
+    plain = get_method("hybrid", comotion_fill_gap=0).fit([ep]).detect(ep)
+    hybrid = get_method("hybrid").fit([ep]).detect(ep)
+    limit = get_method("hybrid").comotion_fill_gap
+    assert limit == 6
+    gaps = [
+        (a, s, e) for a in range(2) for s, e, v in runs(plain.info["comotion"][:, a]) if not v and s > 0 and e < len(ep)
+    ]
+    short = [g for g in gaps if g[2] - g[1] <= limit]
+    assert short and all(gt[s:e, a].all() for a, s, e in short)  # the cue drops out while the push goes on
+    for a in range(2):
+        assert (hybrid.info["comotion"][:, a] == fill_gaps(plain.info["comotion"][:, a], limit)).all()
+    added = hybrid.per_arm & ~plain.per_arm
+    assert added.any() and gt[added].all()
+    f1_plain, f1 = precision_recall_f1(plain.per_arm, gt)[2], precision_recall_f1(hybrid.per_arm, gt)[2]
+    assert f1 > f1_plain
+    if task == "coordinated_push_box":
+        assert f1_plain < 0.9 and f1 >= 0.95  # measured 0.78 -> 0.98
+    else:  # the 7 and 17 frames between the approach's stray detections and the push: no contact, not filled
+        long = [g for g in gaps if g[2] - g[1] > limit]
+        assert long and all(not gt[s:e, a].any() and not hybrid.info["comotion"][s:e, a].any() for a, s, e in long)

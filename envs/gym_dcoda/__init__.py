@@ -12,9 +12,10 @@ from . import gl  # noqa: F401  (first: picks MUJOCO_GL before any submodule imp
 # isort: on
 from gymnasium.envs.registration import register
 
+from .base_env import CONTACT_TRUTH
 from .tasks import TASKS, get_task, gym_name
 
-__all__ = ["TASKS", "get_task", "gym_name", "make_env"]
+__all__ = ["CONTACT_TRUTH", "TASKS", "get_task", "gym_name", "make_env"]
 
 
 def make_env(task: str, **kwargs):

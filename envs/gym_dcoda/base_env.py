@@ -21,6 +21,11 @@ from . import gl, rig
 from .scene import build_scene
 
 CAMERAS = ("left_wrist", "right_wrist", "front")
+# Names the definition of the contact ground truth (``step_contact``, recorded as ``sim.contact``). Change it
+# whenever that definition changes: benchmarks/contacts.py keys its recording cache by it, so data recorded
+# under an older definition is never scored against a newer one. "step": contact at any physics substep of
+# the control step (before: "instant", the contacts after the step).
+CONTACT_TRUTH = "step"
 _MJ_CAMERA = {"left_wrist": "left/wrist_camera", "right_wrist": "right/wrist_camera", "front": "front"}
 # mjSTATE_FULLPHYSICS alone leaves out mocap bodies (target areas, button housings): add them, so a
 # stored state re-renders the frame. Same size as before for tasks without mocap bodies.

@@ -12,7 +12,16 @@ Per frame and arm, OR of:
 * **co-motion** (:class:`~.depth.CoMotionContacts`), only while the gripper is closed and empty
   (commanded closed, fully closed): the fingers are being used as a pusher, the contact itself is
   hidden behind them, and a pushed object shows up as static next to a moving gripper (push box,
-  push block).
+  push block). A push chatters: the object shifts against the fingers, for a frame or a few the
+  depth next to the gripper is not static enough (measured on the gap frames: static fraction
+  0.5-0.8, under ``min_static``) and the cue drops out mid-push while the contact goes on, hidden
+  behind the gripper. So gaps of at most ``comotion_fill_gap`` frames between two co-motion
+  detections are filled. Non-causal (it looks at the frame after the gap), which is fine: contacts
+  are decided offline, per recorded episode. 0 turns it off. Chosen on the benchmark's training
+  episodes: every interior co-motion gap there lies in contact, the longest 5 frames; per-arm F1 push
+  box 0.81 (no filling) -> 0.87 (2) -> 0.94 (4) -> 0.96 (5 to 16, flat), push block 0.95 -> 0.96,
+  the other tasks unchanged. 6 is the longest seen plus one frame; longer risks joining stray detections
+  to a push (push block's seed-1 episode, fitted alone, has two on the approach, 7 and 17 frames apart).
 
 Without depth the image cues are skipped (the paper's SSIM test measured far worse, see
 ``benchmarks/results/contacts.json``; ``use_ssim_without_depth=True`` adds it anyway).
@@ -29,6 +38,7 @@ from .base import ARMS, ContactInputs, ContactMethod, ContactResult, register_me
 from .depth import CoMotionContacts, DepthBoundaryContacts
 from .proprio import ProprioContacts
 from .ssim import SSIMContacts
+from .temporal import fill_gaps
 
 
 @register_method("hybrid")
@@ -42,6 +52,7 @@ class HybridContacts(ContactMethod):
     ssim_params: dict = field(default_factory=dict)
     max_fire: float = 0.8
     use_comotion: bool = True
+    comotion_fill_gap: int = 6
     use_ssim_without_depth: bool = False
 
     needs = frozenset({"state", "action"})
@@ -102,8 +113,11 @@ class HybridContacts(ContactMethod):
                     if g is not None and cmd is not None:
                         closed = cmd > self.proprio.closed_command
                         empty[:, a] = closed & (g >= self.proprio.hold_below) & ~holding[:, a]
-                flags |= co.per_arm & empty
-                info["comotion"] = co.per_arm & empty
+                pushing = co.per_arm & empty
+                for a in range(pushing.shape[1]):
+                    pushing[:, a] = fill_gaps(pushing[:, a], self.comotion_fill_gap)
+                flags |= pushing
+                info["comotion"] = pushing
         elif self.use_ssim_without_depth and episode.rgb is not None:
             if self.ssim.masks is None:
                 self.ssim.fit([episode])

@@ -27,6 +27,21 @@ def debounce(flags: np.ndarray, min_run: int) -> np.ndarray:
     return out
 
 
+def fill_gaps(flags: np.ndarray, max_gap: int) -> np.ndarray:
+    """Set interior ``False`` runs of at most ``max_gap`` frames (a ``True`` run on both sides) to ``True``.
+
+    Non-causal (a gap is only known to be one once the flag comes back): for offline, per-episode use.
+    Unlike :func:`debounce` it never removes a ``True`` run, and it leaves leading and trailing gaps alone.
+    """
+    out = np.asarray(flags, bool).copy()
+    if max_gap <= 0:
+        return out
+    for start, stop, value in runs(out):
+        if not value and stop - start <= max_gap and start > 0 and stop < out.size:
+            out[start:stop] = True
+    return out
+
+
 def hysteresis(score: np.ndarray, on: float, off: float) -> np.ndarray:
     """``score > on`` switches contact on, it stays on until ``score < off`` (``off <= on``)."""
     if off > on:
