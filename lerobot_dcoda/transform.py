@@ -188,7 +188,7 @@ class DCodaTransform:
         # The synthesizers keep the gripper fixed: its masks are rendered from the rig's gripper model or
         # estimated from the calibration episodes' fixed wrist mount, once (the simulator's own masks with env).
         mount_masks = None
-        if env is None:
+        if env is None and synth.uses_gripper_masks:
             from .synthesis.masks import gripper_masks_for
 
             h = int(source.features[source.layout.left_wrist_key]["shape"][0])

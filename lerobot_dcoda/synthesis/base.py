@@ -270,7 +270,8 @@ _SYNTHESIZERS: dict[str, type[Synthesizer]] = {}
 class Synthesizer(abc.ABC):
     """Maps a :class:`SynthesisBatch` to a :class:`SynthesisResult`; subclasses implement :meth:`_synthesize`.
 
-    ``needs_depth`` / ``needs_sim`` let callers (and the CLI) refuse a dataset before any work.
+    ``needs_depth`` / ``needs_sim`` let callers (and the CLI) refuse a dataset before any work;
+    ``uses_gripper_masks`` False spares callers making masks the synthesizer would ignore.
     ``evals_per_pair`` is the number of network evaluations per augmented pair (both arms), 0 for the
     training-free methods: the issue's benchmark reports it next to the wall time.
     """
@@ -279,6 +280,7 @@ class Synthesizer(abc.ABC):
     config_class: ClassVar[type[SynthesizerConfig]] = SynthesizerConfig
     needs_depth: ClassVar[bool] = False
     needs_sim: ClassVar[bool] = False
+    uses_gripper_masks: ClassVar[bool] = True
     evals_per_pair: ClassVar[int] = 0
 
     def __init__(self, config: SynthesizerConfig | None = None) -> None:

@@ -23,6 +23,8 @@ class IdentityConfig(SynthesizerConfig):
 class IdentitySynthesizer(Synthesizer):
     """Returns copies of the source images (bit-exact)."""
 
+    uses_gripper_masks = False
+
     def _synthesize(self, batch: SynthesisBatch, rng: np.random.Generator) -> SynthesisResult:
         images = {arm: img.copy() for arm, img in batch.images.items()}
         valid = {arm: np.ones(img.shape[:3], bool) for arm, img in batch.images.items()}
