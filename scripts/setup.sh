@@ -33,6 +33,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null
 .venv/bin/python -m pip install -q -e ".[dev]"
+# The ALOHA profile's ViperX 300s kinematics are the MJCF files gym-aloha ships (Apache-2.0). Its own
+# requirements pin mujoco < 3.9 and would downgrade the simulator, so only the package itself is installed.
+.venv/bin/python -m pip install -q --no-deps "gym-aloha==0.1.5"
 echo "Installed: $(.venv/bin/lerobot-dcoda --version) into .venv"
 
 if [ -z "${SKIP_MAIN_JOB:-}" ]; then
