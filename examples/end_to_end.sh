@@ -27,11 +27,14 @@ $BIN/lerobot-dcoda augment --repo-id "local/${TASK}" --root "$WORK/demos" \
   --overwrite
 $BIN/lerobot-dcoda visualize --repo-id "local/${TASK}_dcoda" --root "$WORK/augmented" --output-dir "$WORK/visualize"
 
-# 4. ACT on original + augmented data: the paper's config, shrunk to fit a CPU (smaller model, few steps).
+# 4. ACT on original + augmented data: the paper's config, shrunk to fit a CPU (smaller model, few steps,
+#    lr 1e-4: the paper's 1e-5 left lift-ball at 0/30 successes after 1500 steps, 1e-4 reached 6/30 with the
+#    original 10 demos alone; benchmarks/downstream.py's CPU config).
 rm -rf "$WORK/train"
 $BIN/lerobot-train --config_path=policies/act_dcoda_chunk15.yaml \
   --dataset.repo_id="local/${TASK}_dcoda" --dataset.root="$WORK/augmented" \
   --policy.device=cpu --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_decoder_layers=1 \
+  --policy.optimizer_lr=1e-4 --policy.optimizer_lr_backbone=1e-4 \
   --batch_size=8 --steps="$STEPS" --save_freq="$STEPS" --num_workers=0 --output_dir="$WORK/train"
 
 # 5. Success rate in the simulator, seeds disjoint from the demonstrations.
