@@ -63,6 +63,15 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert {p: p.stat().st_mtime_ns for p in cells} == before
     assert {p: (p.parent / "train.log").stat().st_mtime_ns for p in cells} == train_logs
 
+    # other settings (one more ACT step): the cell trains again from scratch; its old, finished checkpoint
+    # neither counts as done nor is resumed
+    more = [("6" if a == "5" and args[i - 1] == "--steps" else a) for i, a in enumerate(args)]
+    more[more.index("--methods") + 1] = "none"
+    assert ds.main(more) == 0
+    cell = work / "coordinated_lift_ball" / "cells" / "none_seed0"
+    assert json.loads((cell / "result.json").read_text())["settings"]["steps"] == 6
+    assert ds.trained_step(cell / "train") == 6
+
 
 def test_partial_results_are_reported(tmp_path, capsys):
     """Finished cells are summarised; unfinished ones are listed as missing and shown as such in the table."""
