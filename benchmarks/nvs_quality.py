@@ -21,9 +21,10 @@ Variants: ``warp`` (static scene, the arm's gripper and, for contact-rich rows, 
 fixed, simulator masks), ``warp_forward`` (same, colour splatting instead of backward sampling),
 ``warp_motion`` (also moves the other arm and the grasped object by their known kinematic motion),
 ``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset of another
-rig), ``warp_rendermask`` (static scene, the gripper model's rendered masks: what ``augment`` gives a dataset
-of the simulator's rig), ``dcoda`` / ``dmd`` (the learned models, ``--dcoda-model`` / ``--dmd-model``, default
-the bundled ones; they get what ``augment`` gives them: RGB-D frames and the rendered gripper masks).
+rig, what ``augment`` uses with depth), ``warp_rendermask`` (static scene, the gripper model's rendered masks:
+``augment --gripper-masks render``; no grasped object in them), ``dcoda`` / ``dmd`` (the learned models,
+``--dcoda-model`` / ``--dmd-model``, default the bundled ones; they get what ``augment`` gives them: RGB-D
+frames and the fixed-mount gripper masks).
 ``autoencoder_psnr``: the wrist autoencoder's reconstruction of the held-out source frames (the latent
 space's ceiling).
 
@@ -55,12 +56,12 @@ VARIANTS = {
     "warp_forward": ("warp", {"method": "forward"}),
     "warp_motion": ("warp", {"sim_scene_motion": True}),  # + the other arm's / grasped object's known motion
     "warp_mountmask": ("warp", {}),  # gripper mask from the fixed wrist mount (stable depth), as for real data
-    "warp_rendermask": ("warp", {}),  # the gripper model rendered per opening: augment's masks for this rig
+    "warp_rendermask": ("warp", {}),  # the gripper model rendered per opening (--gripper-masks render)
 }
-# The learned models see what `augment` gives them: RGB-D frames and its gripper masks (rendered, this rig).
+# The learned models see what `augment` gives them: RGB-D frames and its gripper masks (auto: fixed mount).
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
-MOUNT_MASK_VARIANTS = {"warp_mountmask"}
-RENDER_MASK_VARIANTS = {"warp_rendermask", "dcoda_full", "dcoda_1step", *LEARNED}
+MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_full", "dcoda_1step", *LEARNED}
+RENDER_MASK_VARIANTS = {"warp_rendermask"}
 EVALS: dict[str, int] = {}
 
 

@@ -91,9 +91,10 @@ class AugmentConfig:
     rotation_bound: str = "code"
     # Contact decomposition method (`hybrid` = proprioceptive OR depth boundary; see lerobot_dcoda/contacts).
     contact_method: str = "hybrid"
-    # Gripper masks (the pixels a camera perturbation never moves): "auto" renders the rig's gripper model at
-    # each finger opening when the dataset's rig is the simulator's, else estimates them from the fixed wrist
-    # mount (needs wrist depth), else none; or force "render", "mount" or "none".
+    # Gripper masks (the pixels a camera perturbation never moves): "auto" estimates them from the fixed wrist
+    # mount when the dataset has wrist depth (this also keeps a held object fixed), else renders the rig's
+    # gripper model per finger opening when the rig is the simulator's, else none; or force "render", "mount"
+    # or "none" (see lerobot_dcoda/synthesis/masks.py: gripper_masks_for).
     gripper_masks: str = "auto"
     # Source episodes to augment (default: all); all originals are always written unless augmented_only.
     episodes: list[int] | None = None

@@ -214,10 +214,16 @@ def gripper_masks_for(
 ) -> GripperMasks | None:
     """The gripper masks a dataset's synthesis uses (``augment --gripper-masks``, ``train-model``).
 
-    ``auto``: rendered from the gripper model when the dataset's rig is the simulator's
-    (:func:`sim_rig_env`), else estimated from the fixed wrist mount when the dataset has wrist depth
-    (``calib``: the calibration episodes' ``ContactInputs``), else none (the synthesizers then treat
-    gripper pixels as scenery).
+    ``auto``: with wrist depth, estimated from the fixed wrist mount (``calib``: the calibration episodes'
+    ``ContactInputs``); without, rendered from the gripper model when the dataset's rig is the simulator's
+    (:func:`sim_rig_env`); else none (the synthesizers then treat gripper pixels as scenery).
+
+    Why the estimate before the exact render when both are possible: under a contact-rich (shared)
+    perturbation a grasped object moves with both cameras and must stay put in the image too. The
+    fixed-mount estimate includes it (it stays put while held); the render is the gripper alone, so the
+    object gets warped as scenery. Measured (benchmarks/results/nvs_quality.json, warp, 7 tasks): mount
+    25.3 dB mean, render 24.7 (render better on push_block, +1.0, where the estimate takes the table for
+    gripper; 2-3 dB worse on lift_tray and rope, where a held object fills the view).
     """
     from ..contacts.masks import estimate_masks
 
@@ -225,28 +231,25 @@ def gripper_masks_for(
         raise ValueError(f"gripper masks must be one of {', '.join(GRIPPER_MASK_MODES)}, not {mode!r}")
     if mode == "none":
         return None
-    if mode in ("auto", "render"):
-        key = (json.dumps(profile.to_dict(), sort_keys=True), int(image_size))
-        if key not in _RENDERED:
-            env = sim_rig_env(profile, image_size)
-            _RENDERED[key] = None
-            if env is not None:
-                try:
-                    _RENDERED[key] = rendered_gripper_masks(env)
-                finally:
-                    env.close()
-        if _RENDERED[key] is not None:
-            return _RENDERED[key]
-        if mode == "render":
+    if mode == "mount" or (mode == "auto" and has_depth):
+        if not has_depth:
             raise ValueError(
-                f"--gripper-masks render needs a renderable gripper model, but robot profile {profile.name!r} is "
-                "not the simulator's rig (gym_dcoda). Use --gripper-masks mount (needs wrist depth) or none."
+                "--gripper-masks mount estimates the masks from stable wrist depth, but the dataset has none. "
+                "Use --gripper-masks none (or render, for the simulator's rig)."
             )
-    if has_depth:
         return estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
-    if mode == "mount":
+    key = (json.dumps(profile.to_dict(), sort_keys=True), int(image_size))
+    if key not in _RENDERED:
+        env = sim_rig_env(profile, image_size)
+        _RENDERED[key] = None
+        if env is not None:
+            try:
+                _RENDERED[key] = rendered_gripper_masks(env)
+            finally:
+                env.close()
+    if _RENDERED[key] is None and mode == "render":
         raise ValueError(
-            "--gripper-masks mount estimates the masks from stable wrist depth, but the dataset has none. "
-            "Use --gripper-masks none (or render, for the simulator's rig)."
+            f"--gripper-masks render needs a renderable gripper model, but robot profile {profile.name!r} is "
+            "not the simulator's rig (gym_dcoda). Use --gripper-masks mount (needs wrist depth) or none."
         )
-    return None
+    return _RENDERED[key]
