@@ -58,8 +58,21 @@ from _common import RESULTS, table, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 POLICY_TEMPLATE = REPO / "policies" / "act_dcoda_chunk15.yaml"
-METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data")
+METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data", "dcoda_paper_rot")
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
+# Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
+# +-0.5 rad contactless rotation bound instead of the code's +-0.5 deg default (issue 3 asks the default to be
+# chosen by measurement in the model benchmark, nvs_quality's by_range, and downstream: this cell).
+VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {"dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper"))}
+
+
+def synthesizer_of(method: str) -> str | None:
+    """The synthesizer an augmented method uses (None for the unaugmented ones)."""
+    if method in VARIANTS:
+        return VARIANTS[method][0]
+    return method if method in SYNTHESIZERS else None
+
+
 LEARNED = ("dcoda", "dmd")
 # The model a fine-tune starts from (and what augment uses when fine_tune_steps is 0).
 MODEL_INIT = {"dcoda": "bundled", "dmd": "bundled:dmd"}
@@ -322,9 +335,12 @@ class Task:
         what = f"{self.task}: {variant} model fine-tuned {c.fine_tune_steps} steps"
         return str(build_step(self.dir / "models" / variant, params, build, what))
 
-    def augmented(self, synthesizer: str) -> Path:
+    def augmented(self, method: str) -> Path:
         c = self.cfg
         demos = self.demos()
+        synthesizer = synthesizer_of(method)
+        assert synthesizer is not None, method
+        extra = VARIANTS[method][1] if method in VARIANTS else ()
         model = self.model(synthesizer) if synthesizer in LEARNED else None
         params = {
             "synthesizer": synthesizer,
@@ -333,16 +349,18 @@ class Task:
             "seed": c.augment_seed,
             "demos": done_marker(demos)["params"],
         }
+        if extra:
+            params["augment_flags"] = list(extra)
         if model is not None:
             params["model_fingerprint"] = model_fingerprint(model)
 
         def build(tmp: Path) -> None:
             common = ["--repo-id", self.repo_id, "--root", str(demos), "--synthesizer", synthesizer]
-            common += ["--k", str(c.k), "--seed", str(c.augment_seed)]
+            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *extra]
             if model is not None:
                 common += ["--model", model]
-            out = ["--output-repo-id", f"{self.repo_id}_{synthesizer}", "--output-root", str(tmp), "--overwrite"]
-            logfile = self.logs / f"augment_{synthesizer}.log"
+            out = ["--output-repo-id", f"{self.repo_id}_{method}", "--output-root", str(tmp), "--overwrite"]
+            logfile = self.logs / f"augment_{method}.log"
             n = min(c.augment_workers, c.demos)
             if n <= 1:
                 run_logged(cli("augment", *common, *out), logfile)
@@ -354,7 +372,7 @@ class Task:
                 shutil.rmtree(shard, ignore_errors=True)
                 cmd = cli("augment", *common, "--output-root", str(shard), "--num-shards", str(n))
                 cmd += ["--shard-index", str(i), "--overwrite"]
-                fh = (self.logs / f"augment_{synthesizer}_shard{i}.log").open("w")
+                fh = (self.logs / f"augment_{method}_shard{i}.log").open("w")
                 procs.append((subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT), fh, cmd))
             failed = []
             for proc, fh, cmd in procs:
@@ -368,7 +386,7 @@ class Task:
             for s in shards:
                 shutil.rmtree(s, ignore_errors=True)
 
-        return build_step(self.dir / "augmented" / synthesizer, params, build, f"{self.task}: augment {synthesizer}")
+        return build_step(self.dir / "augmented" / method, params, build, f"{self.task}: augment {method}")
 
     def dataset(self, method: str) -> Path:
         """What ACT trains on for ``method``."""
@@ -383,9 +401,10 @@ class Task:
         steps = ["demos"]
         if method == "more_data":
             steps.append("more_data")
-        if method in LEARNED and self.cfg.fine_tune_steps > 0:
-            steps.append(f"models/{method}")
-        if method in SYNTHESIZERS:
+        synth = synthesizer_of(method)
+        if synth in LEARNED and self.cfg.fine_tune_steps > 0:
+            steps.append(f"models/{synth}")
+        if synth is not None:
             steps.append(f"augmented/{method}")
         return steps
 
@@ -428,8 +447,9 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "policy": {**cfg.policy, "chunk_size": CHUNK.get(task, 15)},
         "eval_episodes": cfg.eval_episodes,
         "eval_seed": cfg.eval_seed,
-        "fine_tune_steps": cfg.fine_tune_steps if method in LEARNED else None,
-        "k": cfg.k if method in SYNTHESIZERS else None,
+        "fine_tune_steps": cfg.fine_tune_steps if synthesizer_of(method) in LEARNED else None,
+        "k": cfg.k if synthesizer_of(method) is not None else None,
+        **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
     }
 
 
