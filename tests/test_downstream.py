@@ -96,7 +96,7 @@ def test_partial_results_are_reported(tmp_path, capsys):
     assert data["success_seeds"]["coordinated_lift_ball"]["none"] == [0, 1]
     assert not data["complete"]
     assert {"task": "coordinated_lift_ball", "method": "dmd", "seed": 0} in data["missing"]
-    assert len(data["missing"]) == 3 * 7 * 3 - 3
+    assert len(data["missing"]) == 3 * len(ds.METHODS) * 3 - 3
     out = capsys.readouterr().out
     assert "30.0 ± 10.0 (2/3)" in out and "60.0 ± 0.0 (1/3)" in out and "—" in out
     assert math.isclose(data["cells"][0]["success_rate"], 0.2)
