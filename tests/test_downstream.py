@@ -103,4 +103,5 @@ def test_partial_results_are_reported(tmp_path, capsys):
 
     assert ds.main(["--work-dir", str(work), "--dry-run"]) == 0
     listing = capsys.readouterr().out
-    assert "60 of 63 cells to run" in listing
+    n = 3 * len(ds.METHODS) * 3
+    assert f"{n - 3} of {n} cells to run" in listing
