@@ -19,7 +19,7 @@ from ..robots.kinematics import IKConfig
 # view by up to ~50 degrees (sqrt(3) x 28.7), far beyond what a view-synthesis model can fill from one
 # source image; the published results were produced by the code's +-0.5 degrees. The model benchmark agrees
 # (benchmarks/results/nvs_quality.json by_range, 7 tasks): copying the source scores 21.5 dB mean PSNR at the
-# default, 15.7 at +-0.5 rad, and every synthesizer loses 4-5 dB there (dcoda 24.5 -> 19.9). Downstream:
+# default, 15.7 at +-0.5 rad, and every synthesizer loses 3-6 dB there (dcoda 25.0 -> 21.0). Downstream:
 # benchmarks/downstream.py's method dcoda_paper_rot.
 ROTATION_BOUNDS = {"paper": 0.5, "code": math.radians(0.5)}
 
