@@ -457,17 +457,50 @@ def cell_dir(work: Path, task: str, method: str, seed: int) -> Path:
     return work / task / "cells" / f"{method}_seed{seed}"
 
 
-def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int) -> dict | None:
-    f = cell_dir(work, task, method, seed) / "result.json"
-    if not f.is_file():
-        return None
-    res = json.loads(f.read_text())
+def ledger_file(ledger: Path | None, task: str, method: str, seed: int) -> Path | None:
+    return None if ledger is None else ledger / task / f"{method}_seed{seed}.json"
+
+
+def _valid(res: dict, cfg: BenchConfig, task: str, method: str, seed: int) -> bool:
     if res.get("settings") != cell_settings(cfg, task, method, seed):
-        return None
+        return False
+    # Trained on a dataset that has since been rebuilt with other parameters (other demos, another model)?
+    # Only the parameters count: a rebuild with the same ones (a fresh checkout) gives the same dataset.
     current = done_marker(Path(res.get("dataset", "")))
-    if current is not None and res.get("dataset_marker") not in (None, current):
-        return None  # trained on a dataset that has been rebuilt since (other demos, another model)
-    return res
+    stored = res.get("dataset_marker")
+    return current is None or stored is None or stored.get("params") == current.get("params")
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def finished(
+    work: Path, cfg: BenchConfig, task: str, method: str, seed: int, ledger: Path | None = None
+) -> dict | None:
+    """A finished cell's result: from the work dir, else from the committed ledger.
+
+    The work dir (checkpoints, datasets) is a cache that a fresh checkout does not have; the ledger
+    (``benchmarks/results/downstream_cells/<config>/``, one small JSON per cell, committed) is what lets a
+    comparison that takes many sittings accumulate across machines. A valid work-dir result missing from the
+    ledger is copied into it.
+    """
+    f = cell_dir(work, task, method, seed) / "result.json"
+    lf = ledger_file(ledger, task, method, seed)
+    if f.is_file():
+        res = json.loads(f.read_text())
+        if _valid(res, cfg, task, method, seed):
+            if lf is not None and not lf.is_file():
+                _write_json(lf, res)
+            return res
+    if lf is not None and lf.is_file():
+        res = json.loads(lf.read_text())
+        if _valid(res, cfg, task, method, seed):
+            return res
+    return None
 
 
 def trained_step(train: Path) -> int | None:
@@ -532,7 +565,7 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     return {"success_rate": rate, "n_episodes": n, "n_success": sum(successes) if successes else round(rate * n)}
 
 
-def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int) -> dict:
+def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, ledger: Path | None = None) -> dict:
     cdir = cell_dir(work, task.task, method, seed)
     settings = cell_settings(cfg, task.task, method, seed)
     marker = cdir / "settings.json"
@@ -556,9 +589,9 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int) -
         "dataset_marker": done_marker(dataset),
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
     }
-    tmp = cdir / "result.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, cdir / "result.json")
+    _write_json(cdir / "result.json", result)
+    if (lf := ledger_file(ledger, task.task, method, seed)) is not None:
+        _write_json(lf, result)
     # Disk: ~70 MB of weights per cell at the CPU size, 3x that with the optimizer state, which only a resume
     # needs; keep the last checkpoint's weights (what was evaluated) and drop the rest.
     ckpts = train / "checkpoints"
@@ -582,12 +615,12 @@ def fmt_cell(rates: list[float], expected: int) -> str:
     return f"{mean:.1f} ± {std:.1f}{mark}"
 
 
-def collect(cfg: BenchConfig, work: Path) -> dict:
+def collect(cfg: BenchConfig, work: Path, ledger: Path | None = None) -> dict:
     success, seeds_of, cells, missing = {}, {}, [], []
     for task in cfg.tasks:
         for method in cfg.methods:
             for seed in cfg.seeds:
-                res = finished(work, cfg, task, method, seed)
+                res = finished(work, cfg, task, method, seed, ledger)
                 if res is None:
                     missing.append({"task": task, "method": method, "seed": seed})
                     continue
@@ -605,8 +638,10 @@ def collect(cfg: BenchConfig, work: Path) -> dict:
     return {"success": success, "success_seeds": seeds_of, "missing": missing, "cells": cells, "shared_steps": shared}
 
 
-def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | None) -> dict:
-    data = collect(cfg, work)
+def report(
+    cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | None, ledger: Path | None = None
+) -> dict:
+    data = collect(cfg, work, ledger)
     success = data["success"]
     n = len(cfg.seeds)
     rows = [[task] + [fmt_cell(success.get(task, {}).get(m, []), n) for m in cfg.methods] for task in cfg.tasks]
@@ -634,6 +669,7 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
         "complete": not data["missing"],
         "config": dataclasses.asdict(cfg) | {"paper": PAPER, "chunk_size": {t: CHUNK.get(t, 15) for t in cfg.tasks}},
         "work_dir": str(work),
+        "ledger": str(ledger) if ledger is not None else None,
         "table": rows,
     }
     write_result("downstream", payload, path=results_path)
@@ -744,6 +780,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--work-dir", help="default: outputs/downstream/<config>")
     p.add_argument("--results", default=str(RESULTS / "downstream.json"), help="the JSON summary")
     p.add_argument("--plot", default=str(RESULTS / "downstream.png"), help="the bar chart ('' for none)")
+    p.add_argument(
+        "--ledger", help="committed per-cell results (default: <results stem>_cells/<config>/ beside --results)"
+    )
     p.add_argument("--time-budget", type=float, help="seconds: start no new cell after this (then report)")
     p.add_argument("--dry-run", action="store_true", help="list the cells and shared steps; run nothing")
     p.add_argument("--report-only", action="store_true", help="table/JSON/PNG from the finished cells; run nothing")
@@ -757,12 +796,14 @@ def main(argv: list[str] | None = None) -> int:
     work = Path(args.work_dir or REPO / "outputs" / "downstream" / cfg.name).resolve()
     results, plot_path = Path(args.results), (Path(args.plot) if args.plot else None)
     tasks = {t: Task(cfg, work, t) for t in cfg.tasks}
+    # the committed per-cell results, beside the JSON summary: <results stem>_cells/<config>/
+    ledger = Path(args.ledger) if args.ledger else results.parent / f"{results.stem}_cells" / cfg.name
 
     if args.dry_run:
         rows = []
         for t, m, s in order(cfg):
             steps = tasks[t].shared_steps(m)
-            state = "done" if finished(work, cfg, t, m, s) else "todo"
+            state = "done" if finished(work, cfg, t, m, s, ledger) else "todo"
             shared = ", ".join(f"{x}{'' if tasks[t].cached(x) else ' (build)'}" for x in steps)
             rows.append([t, m, s, state, shared])
         print(table(rows, ["task", "method", "seed", "cell", "shared steps (cached unless 'build')"]))
@@ -772,7 +813,7 @@ def main(argv: list[str] | None = None) -> int:
         print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
         return 0
     if args.report_only:
-        report(cfg, work, results, plot_path)
+        report(cfg, work, results, plot_path, ledger)
         return 0
 
     work.mkdir(parents=True, exist_ok=True)
@@ -781,10 +822,17 @@ def main(argv: list[str] | None = None) -> int:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         raise SystemExit(f"another downstream run holds {work}/.lock; use --report-only to see its progress") from None
+    try:
+        return _run_cells(cfg, work, tasks, ledger, args, results, plot_path)
+    finally:
+        lock.close()  # explicitly: a reference cycle could keep the file (and the lock) open after return
+
+
+def _run_cells(cfg: BenchConfig, work: Path, tasks: dict, ledger: Path, args, results: Path, plot_path) -> int:
     t_start = time.perf_counter()
     failures = []
     for t, m, s in order(cfg):
-        if finished(work, cfg, t, m, s):
+        if finished(work, cfg, t, m, s, ledger):
             log(f"cell {t} / {m} / seed {s}: done before, reusing its result")
             continue
         if args.time_budget is not None and time.perf_counter() - t_start > args.time_budget:
@@ -792,7 +840,7 @@ def main(argv: list[str] | None = None) -> int:
             break
         log(f"cell {t} / {m} / seed {s}: running")
         try:
-            res = run_cell(cfg, work, tasks[t], m, s)
+            res = run_cell(cfg, work, tasks[t], m, s, ledger)
         except (RuntimeError, OSError) as err:
             if not args.keep_going:
                 raise
@@ -803,7 +851,7 @@ def main(argv: list[str] | None = None) -> int:
             f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
             f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s)"
         )
-    report(cfg, work, results, plot_path)
+    report(cfg, work, results, plot_path, ledger)
     for f in failures:
         print(f"failed: {f}")
     return 1 if failures else 0

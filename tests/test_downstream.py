@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -63,6 +64,15 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert {p: p.stat().st_mtime_ns for p in cells} == before
     assert {p: (p.parent / "train.log").stat().st_mtime_ns for p in cells} == train_logs
 
+    # a fresh checkout has no work dir but the committed ledger beside the results: nothing runs again
+    ledger = tmp_path / "downstream_cells" / "cpu" / "coordinated_lift_ball"
+    assert sorted(f.name for f in ledger.glob("*.json")) == ["identity_seed0.json", "none_seed0.json"]
+    shutil.rmtree(work / "coordinated_lift_ball" / "cells")
+    assert ds.main(args) == 0
+    assert capsys.readouterr().out.count("done before, reusing its result") == 2
+    assert not (work / "coordinated_lift_ball" / "cells").exists()
+    assert json.loads(results.read_text())["success"]["coordinated_lift_ball"].keys() == {"none", "identity"}
+
     # other settings (one more ACT step): the cell trains again from scratch; its old, finished checkpoint
     # neither counts as done nor is resumed
     more = [("6" if a == "5" and args[i - 1] == "--steps" else a) for i, a in enumerate(args)]
@@ -101,7 +111,7 @@ def test_partial_results_are_reported(tmp_path, capsys):
     assert "30.0 ± 10.0 (2/3)" in out and "60.0 ± 0.0 (1/3)" in out and "—" in out
     assert math.isclose(data["cells"][0]["success_rate"], 0.2)
 
-    assert ds.main(["--work-dir", str(work), "--dry-run"]) == 0
+    assert ds.main(["--work-dir", str(work), "--results", str(results), "--dry-run"]) == 0
     listing = capsys.readouterr().out
     n = 3 * len(ds.METHODS) * 3
     assert f"{n - 3} of {n} cells to run" in listing
