@@ -43,6 +43,7 @@ import dataclasses
 import fcntl
 import json
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -544,6 +545,16 @@ def train_policy(cfg: BenchConfig, work: Path, task: str, dataset: Path, seed: i
     return train
 
 
+def training_summary(logfile: Path) -> dict:
+    """The last logged loss and epoch of ``lerobot-train`` (is a policy under-trained? how often did it see the
+    data? -- original ∪ augmented has twice the frames, so the same step budget is half the epochs)."""
+    found = re.findall(r"step:(\S+) smpl:\S+ ep:\S+ epch:([0-9.]+) loss:([0-9.]+)", logfile.read_text(errors="replace"))
+    if not found:
+        return {}
+    _, epochs, loss = found[-1]
+    return {"final_train_loss": float(loss), "epochs": float(epochs)}
+
+
 def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     """``lerobot-dcoda eval`` (lerobot-eval with the gym_dcoda plugin) on the shared evaluation seeds."""
     out = cdir / "eval"
@@ -583,6 +594,7 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     result = {
         "settings": cell_settings(cfg, task.task, method, seed),
         **ev,
+        **training_summary(cdir / "train.log"),
         "train_seconds": t1 - t0,  # of this invocation (a resumed cell counts only its remaining steps)
         "eval_seconds": t2 - t1,
         "dataset": str(dataset),

@@ -115,3 +115,16 @@ def test_partial_results_are_reported(tmp_path, capsys):
     listing = capsys.readouterr().out
     n = 3 * len(ds.METHODS) * 3
     assert f"{n - 3} of {n} cells to run" in listing
+
+
+def test_training_summary_reads_the_last_logged_step(tmp_path):
+    """The loss / epoch parsed from a lerobot-train log (lines as lerobot 0.6.1 prints them)."""
+    ds = _load()
+    log = tmp_path / "train.log"
+    log.write_text(
+        "INFO 2026-12-16 05:40:01 ot_train.py:641 step:800 smpl:6K ep:76 epch:7.62 loss:5.797 grdn:80.1 lr:1.0e-04\n"
+        "INFO 2026-12-16 05:43:02 ot_train.py:641 step:1K smpl:8K ep:95 epch:9.52 loss:3.726 grdn:61.0 lr:1.0e-04\n"
+    )
+    assert ds.training_summary(log) == {"final_train_loss": 3.726, "epochs": 9.52}
+    log.write_text("no step logged yet\n")
+    assert ds.training_summary(log) == {}
