@@ -495,6 +495,9 @@ def finished(
         res = json.loads(f.read_text())
         if _valid(res, cfg, task, method, seed):
             if lf is not None and not lf.is_file():
+                log_file = f.parent / "train.log"
+                if "final_train_loss" not in res and log_file.is_file():  # a result of an older harness
+                    res |= training_summary(log_file)
                 _write_json(lf, res)
             return res
     if lf is not None and lf.is_file():
