@@ -26,8 +26,9 @@ JSON and the chart show the finished cells and mark the missing ones.
     .venv/bin/python benchmarks/downstream.py --config cpu --tasks coordinated_lift_ball --methods none,dcoda \\
         --seeds 0 --steps 200 --eval-episodes 5 --work-dir outputs/downstream_try
 
-Configs: ``cpu`` sizes every cell to <= 20 minutes on the 2-core development machine (what is reduced vs the
-paper is printed and stored in the JSON under ``config.reduced_vs_paper``); ``gpu`` is the paper's scale
+Configs: ``cpu`` is sized for the 2-core development machine (the issue asks <= 20 minutes per cell; measured
+~31 min there, see the JSON's ``cells``; what is reduced vs the paper is printed and stored in the JSON under
+``config.reduced_vs_paper``); ``gpu`` is the paper's scale
 (100 demos, 128 px, the ACT hyperparameters of ``policies/``) for a GPU machine; ``benchmarks/downstream_gpu.sh``
 runs a 10-minute slice of it.
 
@@ -165,6 +166,9 @@ CONFIGS = {
     # FACTS.md §5) and ~6 s per evaluation episode of an untrained policy (full-length episodes; rendering
     # dominates): 1500 steps + 30 episodes ~ 12.5 + 3 min + ~0.5 min start-up. Measured with 1 thread while
     # another training shared the cores: 1.0 s per step (1500 steps would then take 25 min) and 6.3 s per episode.
+    # Measured in the first real cells (lift ball, 2026-12, nothing else running): 1.07 s per step on original ∪
+    # augmented (1500 steps in ~27 min; video decoding in the training loop, num_workers 0) and 8.7 s per
+    # episode: ~31 min per cell.
     "cpu": _CPU,
     # the paper's scale on a GPU: what differs from the CPU config
     "gpu": dataclasses.replace(
