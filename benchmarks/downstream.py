@@ -719,8 +719,10 @@ def plot(cfg: BenchConfig, success: dict, path: Path) -> None:
                 es.append(100 * statistics.pstdev(rates) if len(rates) > 1 else 0.0)
             else:  # a cell not run yet: say so instead of drawing a 0 % bar
                 ax.text(x, 1, "n/a", ha="center", va="bottom", rotation=90, fontsize=6, color="grey")
-        ax.bar(xs, ys, width, yerr=es, capsize=2, color=colors[j % len(colors)])
+        bars = ax.bar(xs, ys, width, yerr=es, capsize=2, color=colors[j % len(colors)])
+        ax.bar_label(bars, fmt="%.0f", fontsize=6, padding=2)
     ax.set_xticks(range(len(cfg.tasks)), cfg.tasks, fontsize=8)
+    ax.set_xlim(-0.5, len(cfg.tasks) - 0.5)  # every method's slot stays in view, done or not
     ax.set_ylabel("success %")
     ax.set_ylim(0, 105)
     ax.set_title(f"ACT success in gym_dcoda ({cfg.name} config; mean ± std over seeds {cfg.seeds})", fontsize=9)
