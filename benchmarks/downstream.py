@@ -462,8 +462,8 @@ def cell_dir(work: Path, task: str, method: str, seed: int) -> Path:
     return work / task / "cells" / f"{method}_seed{seed}"
 
 
-def ledger_file(ledger: Path | None, task: str, method: str, seed: int) -> Path | None:
-    return None if ledger is None else ledger / task / f"{method}_seed{seed}.json"
+def ledger_file(ledger: Path, task: str, method: str, seed: int) -> Path:
+    return ledger / task / f"{method}_seed{seed}.json"
 
 
 def _valid(res: dict, cfg: BenchConfig, task: str, method: str, seed: int) -> bool:
@@ -483,30 +483,15 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def finished(
-    work: Path, cfg: BenchConfig, task: str, method: str, seed: int, ledger: Path | None = None
-) -> dict | None:
+def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int, ledger: Path) -> dict | None:
     """A finished cell's result: from the work dir, else from the committed ledger.
 
     The work dir (checkpoints, datasets) is a cache that a fresh checkout does not have; the ledger
-    (``benchmarks/results/downstream_cells/<config>/``, one small JSON per cell, committed) is what lets a
-    comparison that takes many sittings accumulate across machines. A valid work-dir result missing from the
-    ledger is copied into it.
+    (``benchmarks/results/downstream_cells/<config>/``, one small JSON per cell, written by ``run_cell`` and
+    committed) is what lets a comparison that takes many sittings accumulate across machines.
     """
-    f = cell_dir(work, task, method, seed) / "result.json"
-    lf = ledger_file(ledger, task, method, seed)
-    if f.is_file():
-        res = json.loads(f.read_text())
-        if _valid(res, cfg, task, method, seed):
-            if lf is not None and not lf.is_file():
-                log_file = f.parent / "train.log"
-                if "final_train_loss" not in res and log_file.is_file():  # a result of an older harness
-                    res |= training_summary(log_file)
-                _write_json(lf, res)
-            return res
-    if lf is not None and lf.is_file():
-        res = json.loads(lf.read_text())
-        if _valid(res, cfg, task, method, seed):
+    for f in (cell_dir(work, task, method, seed) / "result.json", ledger_file(ledger, task, method, seed)):
+        if f.is_file() and _valid(res := json.loads(f.read_text()), cfg, task, method, seed):
             return res
     return None
 
@@ -583,7 +568,7 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     return {"success_rate": rate, "n_episodes": n, "n_success": sum(successes) if successes else round(rate * n)}
 
 
-def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, ledger: Path | None = None) -> dict:
+def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, ledger: Path) -> dict:
     cdir = cell_dir(work, task.task, method, seed)
     settings = cell_settings(cfg, task.task, method, seed)
     marker = cdir / "settings.json"
@@ -599,7 +584,7 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     ev = evaluate(cfg, task.task, train, cdir)
     t2 = time.perf_counter()
     result = {
-        "settings": cell_settings(cfg, task.task, method, seed),
+        "settings": settings,
         **ev,
         **training_summary(cdir / "train.log"),
         "train_seconds": t1 - t0,  # of this invocation (a resumed cell counts only its remaining steps)
@@ -609,8 +594,7 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
     }
     _write_json(cdir / "result.json", result)
-    if (lf := ledger_file(ledger, task.task, method, seed)) is not None:
-        _write_json(lf, result)
+    _write_json(ledger_file(ledger, task.task, method, seed), result)
     # Disk: ~70 MB of weights per cell at the CPU size, 3x that with the optimizer state, which only a resume
     # needs; keep the last checkpoint's weights (what was evaluated) and drop the rest.
     ckpts = train / "checkpoints"
@@ -634,7 +618,7 @@ def fmt_cell(rates: list[float], expected: int) -> str:
     return f"{mean:.1f} ± {std:.1f}{mark}"
 
 
-def collect(cfg: BenchConfig, work: Path, ledger: Path | None = None) -> dict:
+def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
     success, seeds_of, cells, missing = {}, {}, [], []
     for task in cfg.tasks:
         for method in cfg.methods:
@@ -657,9 +641,7 @@ def collect(cfg: BenchConfig, work: Path, ledger: Path | None = None) -> dict:
     return {"success": success, "success_seeds": seeds_of, "missing": missing, "cells": cells, "shared_steps": shared}
 
 
-def report(
-    cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | None, ledger: Path | None = None
-) -> dict:
+def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | None, ledger: Path) -> dict:
     data = collect(cfg, work, ledger)
     success = data["success"]
     n = len(cfg.seeds)
@@ -688,7 +670,7 @@ def report(
         "complete": not data["missing"],
         "config": dataclasses.asdict(cfg) | {"paper": PAPER, "chunk_size": {t: CHUNK.get(t, 15) for t in cfg.tasks}},
         "work_dir": str(work),
-        "ledger": str(ledger) if ledger is not None else None,
+        "ledger": str(ledger),
         "table": rows,
     }
     write_result("downstream", payload, path=results_path)
@@ -838,44 +820,38 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     work.mkdir(parents=True, exist_ok=True)
-    lock = (work / ".lock").open("w")
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        raise SystemExit(f"another downstream run holds {work}/.lock; use --report-only to see its progress") from None
-    try:
-        return _run_cells(cfg, work, tasks, ledger, args, results, plot_path)
-    finally:
-        lock.close()  # explicitly: a reference cycle could keep the file (and the lock) open after return
-
-
-def _run_cells(cfg: BenchConfig, work: Path, tasks: dict, ledger: Path, args, results: Path, plot_path) -> int:
-    t_start = time.perf_counter()
-    failures = []
-    for t, m, s in order(cfg):
-        if finished(work, cfg, t, m, s, ledger):
-            log(f"cell {t} / {m} / seed {s}: done before, reusing its result")
-            continue
-        if args.time_budget is not None and time.perf_counter() - t_start > args.time_budget:
-            log(f"time budget of {args.time_budget:.0f} s spent: not starting {t} / {m} / seed {s}")
-            break
-        log(f"cell {t} / {m} / seed {s}: running")
+    # closed (and so unlocked) on return, also when a reference cycle would keep the file object alive
+    with (work / ".lock").open("w") as lock:
         try:
-            res = run_cell(cfg, work, tasks[t], m, s, ledger)
-        except (RuntimeError, OSError) as err:
-            if not args.keep_going:
-                raise
-            failures.append(f"{t}/{m}/{s}: {str(err).splitlines()[0]}")
-            log(f"cell {t} / {m} / seed {s} FAILED: {err}")
-            continue
-        log(
-            f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
-            f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s)"
-        )
-    report(cfg, work, results, plot_path, ledger)
-    for f in failures:
-        print(f"failed: {f}")
-    return 1 if failures else 0
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SystemExit(f"another downstream run holds {work}/.lock; use --report-only to see progress") from None
+        t_start = time.perf_counter()
+        failures = []
+        for t, m, s in order(cfg):
+            if finished(work, cfg, t, m, s, ledger):
+                log(f"cell {t} / {m} / seed {s}: done before, reusing its result")
+                continue
+            if args.time_budget is not None and time.perf_counter() - t_start > args.time_budget:
+                log(f"time budget of {args.time_budget:.0f} s spent: not starting {t} / {m} / seed {s}")
+                break
+            log(f"cell {t} / {m} / seed {s}: running")
+            try:
+                res = run_cell(cfg, work, tasks[t], m, s, ledger)
+            except (RuntimeError, OSError) as err:
+                if not args.keep_going:
+                    raise
+                failures.append(f"{t}/{m}/{s}: {str(err).splitlines()[0]}")
+                log(f"cell {t} / {m} / seed {s} FAILED: {err}")
+                continue
+            log(
+                f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
+                f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s)"
+            )
+        report(cfg, work, results, plot_path, ledger)
+        for f in failures:
+            print(f"failed: {f}")
+        return 1 if failures else 0
 
 
 if __name__ == "__main__":
