@@ -26,9 +26,9 @@ JSON and the chart show the finished cells and mark the missing ones.
     .venv/bin/python benchmarks/downstream.py --config cpu --tasks coordinated_lift_ball --methods none,dcoda \\
         --seeds 0 --steps 200 --eval-episodes 5 --work-dir outputs/downstream_try
 
-Configs: ``cpu`` is sized for the 2-core development machine (the issue asks <= 20 minutes per cell; measured
-~31 min there, see the JSON's ``cells``; what is reduced vs the paper is printed and stored in the JSON under
-``config.reduced_vs_paper``); ``gpu`` is the paper's scale
+Configs: ``cpu`` is sized for the 2-core development machine (the issue asks <= 20 minutes per cell; each
+cell's train and eval seconds are in the JSON's ``cells``; what is reduced vs the paper is printed and stored in
+the JSON under ``config.reduced_vs_paper``); ``gpu`` is the paper's scale
 (100 demos, 128 px, the ACT hyperparameters of ``policies/``) for a GPU machine; ``benchmarks/downstream_gpu.sh``
 runs a 10-minute slice of it.
 
@@ -57,6 +57,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, table, write_result  # noqa: E402
+
+from lerobot_dcoda.dataset.writer import write_json  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 POLICY_TEMPLATE = REPO / "policies" / "act_dcoda_chunk15.yaml"
@@ -117,6 +119,9 @@ class BenchConfig:
     demo_seed: int = 0
     eval_seed: int = EVAL_SEED
     front_size: int = 64  # the front camera is recorded but no policy input: small to save rendering
+    # Evaluation renders no front camera (0): the policies read only the wrists, and the front view cost ~40%
+    # of an evaluation step (lerobot-eval's videos then show both wrist views). Outcomes do not depend on it.
+    eval_front_size: int = 0
     reduced_vs_paper: list[str] = dataclasses.field(default_factory=list)
 
 
@@ -132,10 +137,10 @@ _CPU = BenchConfig(
     seeds=[0, 1, 2],
     demos=10,
     image_size=128,
-    steps=1500,
+    steps=900,
     batch_size=8,
-    eval_episodes=30,
-    eval_batch_size=1,
+    eval_episodes=50,
+    eval_batch_size=5,
     # lr 1e-4 (paper 1e-5): at 1e-5, 1500 steps left ACT at l1 0.19 and 0/30 successes on lift-ball
     policy={
         "dim_model": 256,
@@ -146,7 +151,7 @@ _CPU = BenchConfig(
     },
     device="cpu",
     num_workers=0,
-    save_freq=500,
+    save_freq=300,
     fine_tune_steps=300,
     fine_tune_autoencoder_steps=0,
     augment_workers=1,
@@ -154,21 +159,21 @@ _CPU = BenchConfig(
         "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
         "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
         "ACT lr 1e-4 for policy and backbone (paper 1e-5: too slow for 1500 steps, 0/30 on lift-ball)",
-        "1500 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
-        "30 evaluation episodes per cell (paper 25 test episodes; issue asks >= 50 for the full config)",
+        "900 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
+        "50 evaluation episodes per cell (paper 25 test episodes)",
         "synthesis model: bundled, fine-tuned 300 denoiser steps on the 10 demos (paper: trained per task)",
         "images kept at 128 px (the bundled synthesis model is trained at 128)",
     ],
 )
 
 CONFIGS = {
-    # Per cell on 2 cores: ~0.5 s per ACT step at 128 px dim 256 batch 8 on an idle machine (end_to_end.sh,
-    # FACTS.md §5) and ~6 s per evaluation episode of an untrained policy (full-length episodes; rendering
-    # dominates): 1500 steps + 30 episodes ~ 12.5 + 3 min + ~0.5 min start-up. Measured with 1 thread while
-    # another training shared the cores: 1.0 s per step (1500 steps would then take 25 min) and 6.3 s per episode.
-    # Measured in the first real cells (lift ball, 2026-12, nothing else running): 1.07 s per step on original ∪
-    # augmented (1500 steps in ~27 min; video decoding in the training loop, num_workers 0) and 8.7 s per
-    # episode: ~31 min per cell.
+    # Per cell on 2 cores (measured 2026-12-16, benchmarks/results/downstream.json's `cells` has each cell's):
+    # ACT at 128 px, dim 256, batch 8: ~0.82 s per optimisation step for the model alone plus ~0.13 s of
+    # video decoding (num_workers 0; a worker process was no faster: it competes for the same 2 cores) on the
+    # policy view (wrists, state, action; 0.33 s with depth and front decoded too); evaluation with 5 async
+    # envs and no front camera ~4 s per full-length episode (12.5 s with 1 env and the front camera).
+    # 900 steps + 50 episodes ~ 15 + 3.5 min + ~1 min start-up. The first config (1500 steps, 30 episodes,
+    # 1 env, all features decoded) took ~31 min per cell: results kept in downstream_cpu_1500steps.json.
     "cpu": _CPU,
     # the paper's scale on a GPU: what differs from the CPU config
     "gpu": dataclasses.replace(
@@ -401,6 +406,35 @@ class Task:
             return self.more_data()
         return self.augmented(method)
 
+    def policy_view(self, method: str) -> Path:
+        """``dataset(method)`` with only what ACT reads: the wrist cameras, the state and the action.
+
+        LeRobotDataset decodes every video feature of a frame, used or not; the recorded and augmented
+        datasets also carry wrist depth and the front camera, so training on them decoded five videos per
+        sample where the policy needs two (measured: 0.33 -> 0.13 s of decoding per batch of 8, ~20% of a
+        training step). LeRobot's own ``remove_feature`` (``lerobot-edit-dataset``) copies the rest unchanged
+        (the kept videos byte for byte), so every method still trains on exactly its frames.
+        """
+        import yaml
+        from lerobot.datasets.dataset_tools import remove_feature
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        src = self.dataset(method)
+        spec = yaml.safe_load(POLICY_TEMPLATE.read_text())["policy"]
+        keep = sorted({*spec["input_features"], *spec["output_features"]})
+        params = {"source": done_marker(src)["params"], "keep": keep}
+
+        def build(tmp: Path) -> None:
+            ds = LeRobotDataset(f"{self.repo_id}_{method}", root=src)
+            missing = [k for k in keep if k not in ds.meta.features]
+            if missing:
+                raise ValueError(f"{src} lacks the policy inputs {missing}")
+            builtin = {"timestamp", "frame_index", "episode_index", "index", "task_index"}
+            drop = [k for k in ds.meta.features if k not in keep and k not in builtin]
+            remove_feature(ds, drop, output_dir=tmp, repo_id=f"{self.repo_id}_{method}_policy")
+
+        return build_step(self.dir / "policy_view" / method, params, build, f"{self.task}: policy view of {method}")
+
     def shared_steps(self, method: str) -> list[str]:
         """The shared folders ``method`` needs, for --dry-run (nothing is built)."""
         steps = ["demos"]
@@ -411,6 +445,7 @@ class Task:
             steps.append(f"models/{synth}")
         if synth is not None:
             steps.append(f"augmented/{method}")
+        steps.append(f"policy_view/{method}")
         return steps
 
     def cached(self, step: str) -> bool:
@@ -466,21 +501,15 @@ def ledger_file(ledger: Path, task: str, method: str, seed: int) -> Path:
     return ledger / task / f"{method}_seed{seed}.json"
 
 
-def _valid(res: dict, cfg: BenchConfig, task: str, method: str, seed: int) -> bool:
+def _valid(res: dict, cfg: BenchConfig, work: Path, task: str, method: str, seed: int) -> bool:
     if res.get("settings") != cell_settings(cfg, task, method, seed):
         return False
     # Trained on a dataset that has since been rebuilt with other parameters (other demos, another model)?
     # Only the parameters count: a rebuild with the same ones (a fresh checkout) gives the same dataset.
-    current = done_marker(Path(res.get("dataset", "")))
+    # ``dataset`` is relative to the work dir (older results hold an absolute path: it resolves the same).
+    current = done_marker(work / res["dataset"]) if res.get("dataset") else None
     stored = res.get("dataset_marker")
     return current is None or stored is None or stored.get("params") == current.get("params")
-
-
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
 
 
 def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int, ledger: Path) -> dict | None:
@@ -491,7 +520,7 @@ def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int, le
     committed) is what lets a comparison that takes many sittings accumulate across machines.
     """
     for f in (cell_dir(work, task, method, seed) / "result.json", ledger_file(ledger, task, method, seed)):
-        if f.is_file() and _valid(res := json.loads(f.read_text()), cfg, task, method, seed):
+        if f.is_file() and _valid(res := json.loads(f.read_text()), cfg, work, task, method, seed):
             return res
     return None
 
@@ -554,7 +583,7 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     cmd = cli(
         "eval", "--policy-path", str(train / "checkpoints" / "last" / "pretrained_model"), "--task", task,
         "--n-episodes", str(cfg.eval_episodes), "--batch-size", str(cfg.eval_batch_size), "--device", cfg.device,
-        "--seed", str(cfg.eval_seed), "--wrist-size", str(cfg.image_size), "--front-size", str(cfg.front_size),
+        "--seed", str(cfg.eval_seed), "--wrist-size", str(cfg.image_size), "--front-size", str(cfg.eval_front_size),
         "--output-dir", str(out),
     )  # fmt: skip
     run_logged(cmd, cdir / "eval.log")
@@ -577,7 +606,7 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     cdir.mkdir(parents=True, exist_ok=True)
     marker.write_text(json.dumps(settings, indent=2))
     (cdir / "result.json").unlink(missing_ok=True)
-    dataset = task.dataset(method)
+    dataset = task.policy_view(method)
     t0 = time.perf_counter()
     train = train_policy(cfg, work, task.task, dataset, seed, cdir)
     t1 = time.perf_counter()
@@ -589,12 +618,12 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
         **training_summary(cdir / "train.log"),
         "train_seconds": t1 - t0,  # of this invocation (a resumed cell counts only its remaining steps)
         "eval_seconds": t2 - t1,
-        "dataset": str(dataset),
+        "dataset": str(dataset.relative_to(work)) if dataset.is_relative_to(work) else str(dataset),
         "dataset_marker": done_marker(dataset),
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
     }
-    _write_json(cdir / "result.json", result)
-    _write_json(ledger_file(ledger, task.task, method, seed), result)
+    write_json(cdir / "result.json", result)
+    write_json(ledger_file(ledger, task.task, method, seed), result)
     # Disk: ~70 MB of weights per cell at the CPU size, 3x that with the optimizer state, which only a resume
     # needs; keep the last checkpoint's weights (what was evaluated) and drop the rest.
     ckpts = train / "checkpoints"

@@ -18,6 +18,7 @@ class RecordConfig:
     # Episode i of a fresh run uses seed `seed + attempt`; evaluation should use disjoint seeds.
     seed: int = 0
     wrist_size: int = 128
+    # 0: no front camera in the dataset (the front view is for people and third-person policies)
     front_size: int = 128
     # Wrist depth maps (LeRobot depth features); D-CODA's geometry-aware synthesis uses them.
     depth: bool = True
@@ -59,6 +60,7 @@ class EvalConfig:
     # Evaluation seeds start here; `record` starts at 0, so keep this above the recorded attempts.
     seed: int = 100000
     wrist_size: int = 128
+    # 0: no front camera (a wrist-camera policy never reads it; ~40% faster; the videos then show both wrists)
     front_size: int = 128
     output_dir: str = "outputs/eval"
 

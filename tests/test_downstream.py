@@ -52,6 +52,12 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     # original ∪ augmented: the identity dataset holds the 2 demos and their 2 twins
     info = json.loads((work / "coordinated_lift_ball" / "augmented" / "identity" / "meta" / "info.json").read_text())
     assert info["total_episodes"] == 4
+    # ACT trains on a view holding only what it reads (no depth, no front camera), all frames kept
+    view = json.loads((work / "coordinated_lift_ball" / "policy_view" / "identity" / "meta" / "info.json").read_text())
+    assert {k for k in view["features"] if k.startswith("observation.")} == {
+        "observation.images.left_wrist", "observation.images.right_wrist", "observation.state"
+    }  # fmt: skip
+    assert view["total_frames"] == info["total_frames"] and view["total_episodes"] == 4
 
     cells = sorted((work / "coordinated_lift_ball" / "cells").glob("*/result.json"))
     assert len(cells) == 2

@@ -43,6 +43,28 @@ def test_observation_layout_and_action_space():
     env.close()
 
 
+def test_front_size_zero_leaves_the_front_camera_out():
+    """Evaluation of a wrist-camera policy skips the most expensive render; the videos show both wrists."""
+    from lerobot_dcoda.env_plugin.configuration_dcoda import DcodaEnvConfig
+
+    env = gym_dcoda.make_env("coordinated_lift_ball", wrist_size=48, front_size=0)
+    obs, _ = env.reset(seed=3)
+    assert set(obs["pixels"]) == {"left_wrist", "right_wrist"}
+    assert set(env.observation_space["pixels"].spaces) == {"left_wrist", "right_wrist"}
+    obs, *_ = env.step(env.home_action())
+    frame = env.render()
+    assert frame.shape == (48, 96, 3)
+    np.testing.assert_array_equal(frame[:, :48], obs["pixels"]["left_wrist"])
+    np.testing.assert_array_equal(frame[:, 48:], obs["pixels"]["right_wrist"])
+    env.close()
+
+    cfg = DcodaEnvConfig(task="coordinated_lift_ball", wrist_size=48, front_size=0)
+    assert "pixels/front" not in cfg.features and "pixels/front" not in cfg.features_map
+    assert cfg.features["pixels/left_wrist"].shape == (48, 48, 3)
+    with pytest.raises(ValueError, match="front_size >= 0"):
+        gym_dcoda.make_env("coordinated_lift_ball", front_size=-1)
+
+
 def test_reset_is_deterministic_under_a_seed():
     env = gym_dcoda.make_env("coordinated_lift_ball")
     a, _ = env.reset(seed=11)

@@ -73,7 +73,7 @@ def test_existing_root_is_refused_then_resumed(lift_ball_dataset, tmp_path):
     np.testing.assert_array_equal(ds[0]["observation.state"].numpy(), orig[0]["observation.state"].numpy())
 
 
-def test_cli_record_without_depth_and_as_images(tmp_path, capsys):
+def test_cli_record_without_depth_front_camera_and_as_images(tmp_path, capsys):
     root = tmp_path / "imgs"
     rc = main(
         [
@@ -89,6 +89,8 @@ def test_cli_record_without_depth_and_as_images(tmp_path, capsys):
             "--sim-ground-truth=false",
             "--wrist-size",
             "64",
+            "--front-size",
+            "0",
         ]
     )
     assert rc == 0
@@ -98,6 +100,7 @@ def test_cli_record_without_depth_and_as_images(tmp_path, capsys):
     assert ds.meta.features["observation.images.left_wrist"]["dtype"] == "image"
     assert not ds.meta.depth_keys and "sim.state" not in ds.meta.features
     assert ds[0]["observation.images.left_wrist"].shape == (3, 64, 64)
+    assert "observation.images.front" not in ds.meta.features  # --front-size 0: wrist cameras only
     # The existing dataset is refused without --overwrite, replaced with it.
     assert main(["record", "--num-episodes", "1", "--repo-id", "local/imgs", "--root", str(root)]) == 1
     assert "already exists" in capsys.readouterr().err

@@ -36,10 +36,22 @@ _SIM_STATE = (
 
 @dataclass
 class RenderConfig:
-    """Image sizes of the three cameras; the wrist size is the one D-CODA augments."""
+    """Image sizes of the three cameras; the wrist size is the one D-CODA augments.
+
+    ``front_size=0`` leaves the front camera out of the observations: a wrist-camera policy never reads it,
+    and rendering the whole scene from the front costs more than both wrist views together (~25 vs 2x11 ms
+    per step on the 2-core CPU), so evaluation without it is ~40% faster.
+    """
 
     wrist_size: int = 128
     front_size: int = 128
+
+    def __post_init__(self) -> None:
+        if self.wrist_size <= 0 or self.front_size < 0:
+            raise ValueError(
+                f"wrist_size must be > 0 and front_size >= 0 (0 = no front camera); got {self.wrist_size}, "
+                f"{self.front_size}"
+            )
 
 
 class Task(abc.ABC):
@@ -106,6 +118,8 @@ class BimanualUR5eEnv(gym.Env):
         self.pinch_site = {a: m.site(f"{a}/gripper_pinch").id for a in rig.ARMS}
         self.flange_site = {a: m.site(f"{a}/attachment_site").id for a in rig.ARMS}
         self.cam_id = {c: m.camera(_MJ_CAMERA[c]).id for c in CAMERAS}
+        # The cameras in the observations (``front_size=0``: wrist cameras only).
+        self.cameras = tuple(c for c in CAMERAS if self._size(c) > 0)
         self._gripper_bodies = {a: self._subtree_bodies(m.body(f"{a}/gripper_base_mount").id) for a in rig.ARMS}
         self._object_bodies = {m.body(b).id for b in task.object_bodies}
         self._object_ids = np.array(sorted(self._object_bodies), dtype=int)
@@ -118,7 +132,7 @@ class BimanualUR5eEnv(gym.Env):
         lo = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 0], 0.0] for a in rig.ARMS])
         hi = np.concatenate([np.r_[m.actuator_ctrlrange[self.arm_act[a], 1], 1.0] for a in rig.ARMS])
         self.action_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
-        pix = {c: spaces.Box(0, 255, (*(self._size(c),) * 2, 3), dtype=np.uint8) for c in CAMERAS}
+        pix = {c: spaces.Box(0, 255, (*(self._size(c),) * 2, 3), dtype=np.uint8) for c in self.cameras}
         obs = {"pixels": spaces.Dict(pix), "agent_pos": spaces.Box(-np.inf, np.inf, (14,), dtype=np.float32)}
         if depth:
             obs["depth"] = spaces.Dict(
@@ -127,6 +141,7 @@ class BimanualUR5eEnv(gym.Env):
         self.observation_space = spaces.Dict(obs)
         self._renderers: dict[int, mujoco.Renderer] = {}
         self._last_action = self.home_action()
+        self._last_pixels: dict[str, np.ndarray] = {}
         self._steps = 0
 
     # ------------------------------------------------------------------ helpers
@@ -257,7 +272,7 @@ class BimanualUR5eEnv(gym.Env):
         obs: dict[str, Any] = {"pixels": {}, "agent_pos": self.joint_state()}
         if self.depth:
             obs["depth"] = {}
-        for c in CAMERAS:
+        for c in self.cameras:
             size = self._size(c)
             if not self.render_images:
                 obs["pixels"][c] = np.zeros((size, size, 3), np.uint8)
@@ -267,6 +282,7 @@ class BimanualUR5eEnv(gym.Env):
                 obs["pixels"][c], obs["depth"][c] = self.render_rgbd(c)
             else:
                 obs["pixels"][c] = self.render_camera(c)
+        self._last_pixels = obs["pixels"]
         return obs
 
     # ------------------------------------------------------------------ gym API
@@ -316,9 +332,15 @@ class BimanualUR5eEnv(gym.Env):
         return {"is_success": success, "contact": self.step_contact()}
 
     def render(self):
+        """The front view; without a front camera, the two wrist views of the last observation side by side
+        (what the policy saw, at no extra rendering cost: lerobot-eval records videos of its first episodes)."""
         if self.render_mode != "rgb_array":
             return None
-        return self.render_camera("front")
+        if "front" in self.cameras:
+            return self.render_camera("front")
+        if not self._last_pixels:
+            self._last_pixels = {c: self.render_camera(c) for c in self.cameras}
+        return np.concatenate([self._last_pixels[c] for c in ("left_wrist", "right_wrist")], axis=1)
 
     def close(self) -> None:
         for r in self._renderers.values():
@@ -339,7 +361,8 @@ class BimanualUR5eEnv(gym.Env):
             mount[a] = (np.linalg.inv(flange) @ self.camera_pose(f"{a}_wrist")).tolist()
             ee = (np.linalg.inv(flange) @ self.site_pose(self.pinch_site[a])).tolist()
         intr = {
-            c: rig.intrinsics(self._size(c), self._size(c), float(self.model.cam_fovy[self.cam_id[c]])) for c in CAMERAS
+            c: rig.intrinsics(self._size(c), self._size(c), float(self.model.cam_fovy[self.cam_id[c]]))
+            for c in self.cameras
         }
         return rig.RigDescription(
             base_pose=base, wrist_camera_mount=mount, end_effector_offset=ee, intrinsics=intr

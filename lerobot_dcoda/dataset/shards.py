@@ -32,13 +32,13 @@ from .writer import (
     _assemble,
     _check_paths,
     _digest,
-    _dump,
     _encoders,
     _provenance,
     _result,
     read_provenance,
     staging_dir,
     to_plain,
+    write_json,
 )
 
 # Where a run wrote or read its data: legitimately different between shards run on different machines.
@@ -230,7 +230,7 @@ def merge_shards(
         }
         for root, prov in shards
     ]
-    _dump(final_dir / PROVENANCE, provenance)
+    write_json(final_dir / PROVENANCE, provenance)
     if out_root.exists():
         os.replace(out_root, stage / "replaced")
     os.replace(final_dir, out_root)

@@ -32,6 +32,8 @@ def sim_features(
     kind = "video" if video else "image"
     feats: dict[str, dict[str, Any]] = {}
     for cam, size in (("left_wrist", wrist_size), ("right_wrist", wrist_size), ("front", front_size)):
+        if size == 0:  # front_size 0: no front camera
+            continue
         feats[f"observation.images.{cam}"] = {"dtype": kind, "shape": (size, size, 3), "names": IMAGE_NAMES}
     if depth:
         for cam in WRISTS:
@@ -57,9 +59,8 @@ def sim_features(
 
 def frame_from_env(env, obs: dict, action: np.ndarray, task: str, depth: bool, sim_truth: bool) -> dict[str, Any]:
     """One LeRobot frame: the observation *before* ``action`` was applied, and that action."""
-    frame: dict[str, Any] = {
-        f"observation.images.{c}": obs["pixels"][c] for c in ("left_wrist", "right_wrist", "front")
-    }
+    # every camera the env renders (no front camera when it was made with front_size=0)
+    frame: dict[str, Any] = {f"observation.images.{c}": img for c, img in obs["pixels"].items()}
     if depth:
         for cam in WRISTS:
             frame[depth_key(cam)] = obs["depth"][cam]

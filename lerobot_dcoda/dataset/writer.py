@@ -116,8 +116,10 @@ def to_plain(value: Any) -> Any:
     raise TypeError(f"Provenance value of type {type(value).__name__} is not plain data: {value!r}")
 
 
-def _dump(path: Path, data: Any) -> None:
-    """Write JSON atomically (temp file + rename) so a crash never leaves half a file."""
+def write_json(path: Path, data: Any) -> None:
+    """Write JSON atomically (temp file + rename, parents created) so a crash never leaves half a file:
+    resumable runs (augment, the downstream benchmark) trust whatever JSON they find."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
     os.replace(tmp, path)
@@ -412,7 +414,7 @@ def write_augmented(
         if stage.exists():
             shutil.rmtree(stage)  # no state file: nothing committed yet, safe to restart
         episodes_dir.mkdir(parents=True)
-        _dump(state_file, {"fingerprint": digest, "parts": {k: _digest(v) for k, v in fingerprint.items()}})
+        write_json(state_file, {"fingerprint": digest, "parts": {k: _digest(v) for k, v in fingerprint.items()}})
 
     encoders = _encoders(source)
     records: dict[int, dict[str, Any]] = {}
@@ -442,7 +444,7 @@ def write_augmented(
             twin = augment_episode(episode)
             if twin is None:
                 rec = {"source_episode": ep, "augmented": False, "reason": "augment callback returned None"}
-                _dump(episodes_dir / f"{ep:06d}.skipped.json", rec)
+                write_json(episodes_dir / f"{ep:06d}.skipped.json", rec)
             else:
                 partial = episodes_dir / f"{ep:06d}.partial"
                 _write_twin(source, twin, partial, repo_id, encoders)
@@ -455,7 +457,7 @@ def write_augmented(
                         "info": twin.info,
                     }
                 )
-                _dump(partial / _EPISODE_PROVENANCE, rec)
+                write_json(partial / _EPISODE_PROVENANCE, rec)
                 os.replace(partial, episodes_dir / f"{ep:06d}")  # the commit point of this episode
             records[ep] = rec
             frames_done += len(episode)
@@ -476,7 +478,7 @@ def write_augmented(
         if src_file.is_file():
             shutil.copy2(src_file, final_dir / "meta" / name)
     provenance = _provenance(source, fingerprint, digest, records, augmented_only)
-    _dump(final_dir / PROVENANCE, provenance)
+    write_json(final_dir / PROVENANCE, provenance)
 
     replaced = stage / "replaced"
     if out_root.exists():

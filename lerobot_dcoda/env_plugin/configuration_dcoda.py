@@ -33,6 +33,7 @@ class DcodaEnvConfig(EnvConfig):
     # None: the task's own limit (gym registration)
     episode_length: int | None = None
     wrist_size: int = 128
+    # 0: no front camera (wrist-camera policies do not read it; evaluation renders ~40% less)
     front_size: int = 128
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
@@ -44,6 +45,8 @@ class DcodaEnvConfig(EnvConfig):
     )
 
     def __post_init__(self) -> None:
+        if self.front_size == 0:
+            self.features_map.pop("pixels/front", None)
         if not self.features:
             self.features = {
                 ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(14,)),
@@ -51,6 +54,8 @@ class DcodaEnvConfig(EnvConfig):
             }
             for c in CAMERAS:
                 size = self.front_size if c == "front" else self.wrist_size
+                if size == 0:
+                    continue
                 self.features[f"pixels/{c}"] = PolicyFeature(type=FeatureType.VISUAL, shape=(size, size, 3))
 
     @property
