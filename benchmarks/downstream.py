@@ -137,7 +137,7 @@ _CPU = BenchConfig(
     seeds=[0, 1, 2],
     demos=10,
     image_size=128,
-    steps=900,
+    steps=1500,
     batch_size=8,
     eval_episodes=50,
     eval_batch_size=5,
@@ -151,7 +151,7 @@ _CPU = BenchConfig(
     },
     device="cpu",
     num_workers=0,
-    save_freq=300,
+    save_freq=500,
     fine_tune_steps=300,
     fine_tune_autoencoder_steps=0,
     augment_workers=1,
@@ -159,7 +159,7 @@ _CPU = BenchConfig(
         "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
         "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
         "ACT lr 1e-4 for policy and backbone (paper 1e-5: too slow for 1500 steps, 0/30 on lift-ball)",
-        "900 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
+        "1500 ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
         "50 evaluation episodes per cell (paper 25 test episodes)",
         "synthesis model: bundled, fine-tuned 300 denoiser steps on the 10 demos (paper: trained per task)",
         "images kept at 128 px (the bundled synthesis model is trained at 128)",
@@ -167,13 +167,15 @@ _CPU = BenchConfig(
 )
 
 CONFIGS = {
-    # Per cell on 2 cores (measured 2026-12-16, benchmarks/results/downstream.json's `cells` has each cell's):
-    # ACT at 128 px, dim 256, batch 8: ~0.82 s per optimisation step for the model alone plus ~0.13 s of
-    # video decoding (num_workers 0; a worker process was no faster: it competes for the same 2 cores) on the
-    # policy view (wrists, state, action; 0.33 s with depth and front decoded too); evaluation with 5 async
-    # envs and no front camera ~4 s per full-length episode (12.5 s with 1 env and the front camera).
-    # 900 steps + 50 episodes ~ 15 + 3.5 min + ~1 min start-up. The first config (1500 steps, 30 episodes,
-    # 1 env, all features decoded) took ~31 min per cell: results kept in downstream_cpu_1500steps.json.
+    # Per cell on 2 cores (measured 2026-12-16; each cell's seconds are in the JSON's `cells`): ACT at 128 px,
+    # dim 256, batch 8 takes ~0.82 s per step for the model alone plus ~0.13 s of video decoding on the policy
+    # view (wrists, state, action; 0.33 s with depth and front decoded too; a worker process was no faster:
+    # it competes for the same 2 cores). Evaluation with 5 async envs and no front camera: ~4 s per
+    # full-length episode (12.5 s with 1 env and the front camera). 1500 steps + 50 episodes ~ 24.5 + 3.5 min:
+    # the issue's 20 min is NOT met. Fewer steps do not work: at 900 steps ACT's loss was still 5.8 (1.56 at
+    # 1500) and `none` succeeded 1/50 (downstream_cells/cpu_900steps/). Lower resolution would (96 px: 0.61 s
+    # per step) but needs the same downscaling in the evaluation env, and the synthesis model is 128 px.
+    # The first config (1500 steps, 30 episodes, 1 env, every feature decoded) took ~31 min per cell.
     "cpu": _CPU,
     # the paper's scale on a GPU: what differs from the CPU config
     "gpu": dataclasses.replace(
@@ -474,6 +476,14 @@ def policy_file(cfg: BenchConfig, work: Path, task: str) -> Path:
     return path
 
 
+EVAL_SETTINGS = ("eval_episodes", "eval_seed")
+
+
+def training_settings(settings: dict) -> dict:
+    """The part of a cell's settings its trained policy depends on (a change of evaluation only re-evaluates)."""
+    return {k: v for k, v in settings.items() if k not in EVAL_SETTINGS}
+
+
 def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
     """What a cell's result depends on; a finished cell with other settings is run again."""
     return {
@@ -597,16 +607,39 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     return {"success_rate": rate, "n_episodes": n, "n_success": sum(successes) if successes else round(rate * n)}
 
 
+def _trained_data(cdir: Path) -> dict | None:
+    """The parameters of the dataset a cell's checkpoints were trained on (None: unknown).
+
+    Cells trained before the policy view recorded only their result's ``dataset_marker``: that of the full
+    dataset the view is made from (the same frames), so it counts as the view's source.
+    """
+    f = cdir / "dataset_marker.json"
+    if f.is_file():
+        return json.loads(f.read_text())
+    r = cdir / "result.json"
+    if r.is_file():
+        return (json.loads(r.read_text()).get("dataset_marker") or {}).get("params")
+    return None
+
+
 def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, ledger: Path) -> dict:
     cdir = cell_dir(work, task.task, method, seed)
     settings = cell_settings(cfg, task.task, method, seed)
     marker = cdir / "settings.json"
-    if cdir.exists() and (not marker.is_file() or json.loads(marker.read_text()) != settings):
-        shutil.rmtree(cdir)  # trained under other settings: its checkpoints must not be resumed or reused
+    dataset = task.policy_view(method)
+    old = json.loads(marker.read_text()) if marker.is_file() else None
+    trained_on = cdir / "dataset_marker.json"
+    data = (done_marker(dataset) or {}).get("params")
+    same_data = _trained_data(cdir) in (data, (data or {}).get("source"))
+    if cdir.exists() and (old is None or training_settings(old) != training_settings(settings) or not same_data):
+        # trained under other settings or on another dataset: its checkpoints must not be resumed or reused
+        # (same training settings and data, other evaluation: the trained policy is evaluated again)
+        shutil.rmtree(cdir)
     cdir.mkdir(parents=True, exist_ok=True)
     marker.write_text(json.dumps(settings, indent=2))
+    trained_on.write_text(json.dumps(data, indent=2))
     (cdir / "result.json").unlink(missing_ok=True)
-    dataset = task.policy_view(method)
+    done_before = (trained_step(cdir / "train") or 0) >= cfg.steps  # only evaluated now (other evaluation)
     t0 = time.perf_counter()
     train = train_policy(cfg, work, task.task, dataset, seed, cdir)
     t1 = time.perf_counter()
@@ -617,6 +650,7 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
         **ev,
         **training_summary(cdir / "train.log"),
         "train_seconds": t1 - t0,  # of this invocation (a resumed cell counts only its remaining steps)
+        "training_reused": done_before,
         "eval_seconds": t2 - t1,
         "dataset": str(dataset.relative_to(work)) if dataset.is_relative_to(work) else str(dataset),
         "dataset_marker": done_marker(dataset),
@@ -686,7 +720,11 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     print(table(rows, ["task"] + list(cfg.methods)))
     total = len(cfg.tasks) * len(cfg.methods) * n
     print(f"cells done: {total - len(data['missing'])}/{total}")
-    cell_s = [c["train_seconds"] + c["eval_seconds"] for c in data["cells"] if "train_seconds" in c]
+    cell_s = [
+        c["train_seconds"] + c["eval_seconds"]
+        for c in data["cells"]
+        if "train_seconds" in c and not c.get("training_reused")
+    ]
     if cell_s:
         print(f"cell time (train + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
               f"max {max(cell_s) / 60:.1f} min")  # fmt: skip

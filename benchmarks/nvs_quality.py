@@ -21,10 +21,13 @@ Variants: ``warp`` (static scene, the arm's gripper and, for contact-rich rows, 
 fixed, simulator masks), ``warp_forward`` (same, colour splatting instead of backward sampling),
 ``warp_motion`` (also moves the other arm and the grasped object by their known kinematic motion),
 ``warp_mountmask`` (static scene, gripper mask estimated from stable depth as for a real dataset of another
-rig, what ``augment`` uses with depth), ``warp_rendermask`` (static scene, the gripper model's rendered masks:
-``augment --gripper-masks render``; no grasped object in them), ``dcoda`` / ``dmd`` (the learned models,
-``--dcoda-model`` / ``--dmd-model``, default the bundled ones; they get what ``augment`` gives them: RGB-D
-frames and the fixed-mount gripper masks).
+rig), ``warp_rendermask`` (static scene, the gripper model's rendered masks: ``augment --gripper-masks
+render``; no grasped object in them), ``warp_heldmask`` / ``warp_mountheld`` (rendered / fixed-mount masks
+plus the held object on contact-rich frames, ``synthesis.masks.held_object_masks``: ``augment
+--held-object-masks``), ``dcoda`` / ``dmd`` (the learned models, ``--dcoda-model`` / ``--dmd-model``,
+default the bundled ones; they get what ``augment`` gives them by default: RGB-D frames and the fixed-mount
+gripper masks). ``contact_mask_iou``: on contact-rich rows, each mask kind against what truly stays put
+in the view (the gripper and the held object, from the simulator's segmentation).
 ``autoencoder_psnr``: the wrist autoencoder's reconstruction of the held-out source frames (the latent
 space's ceiling).
 
@@ -57,11 +60,15 @@ VARIANTS = {
     "warp_motion": ("warp", {"sim_scene_motion": True}),  # + the other arm's / grasped object's known motion
     "warp_mountmask": ("warp", {}),  # gripper mask from the fixed wrist mount (stable depth), as for real data
     "warp_rendermask": ("warp", {}),  # the gripper model rendered per opening (--gripper-masks render)
+    # + the held object on contact-rich frames (pixels stable in depth and colour over the contact run)
+    "warp_heldmask": ("warp", {}),  # rendered gripper + held object
+    "warp_mountheld": ("warp", {}),  # fixed-mount estimate + held object (a real dataset of another rig)
 }
 # The learned models see what `augment` gives them: RGB-D frames and its gripper masks (auto: fixed mount).
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
 MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_full", "dcoda_1step", *LEARNED}
 RENDER_MASK_VARIANTS = {"warp_rendermask"}
+HELD_MASK_VARIANTS = {"warp_heldmask": "render", "warp_mountheld": "mount"}
 EVALS: dict[str, int] = {}
 
 
@@ -88,6 +95,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     from lerobot_dcoda.synthesis.masks import (
         episode_gripper_masks,
         gripper_masks_for,
+        held_object_masks,
         mask_iou,
         segmentation_gripper_masks,
     )
@@ -108,6 +116,8 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     out: dict = {"episodes": len(eps), "by_range": {}}
     mount_iou: list[float] = []
     render_iou: list[float] = []
+    # on contact-rich rows, against the truth that moves with the cameras (gripper + held object)
+    contact_iou: dict[str, list[float]] = {"render": [], "mount": [], "render+held": [], "mount+held": []}
     rendered = gripper_masks_for(prof, size, [], True, "render")
     ae_psnr: list[float] = []
     ceiling: list[float] = []
@@ -146,6 +156,18 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
             mount = episode_gripper_masks(depth_all, opening)
             mount_rows = {a: mount[a][rows] for a in arms}
             render_rows = {a: rendered.for_frames(a, opening[a][rows], len(rows), depth=depth[a]) for a in arms}
+            rgb_all = {a: ep.left_rgb if a == "left" else ep.right_rgb for a in arms}
+            held_rows = {}
+            for kind, base in (("render", None), ("mount", mount)):
+                held_rows[kind] = {}
+                for a in arms:
+                    grip_all = (
+                        base[a]
+                        if base is not None
+                        else rendered.for_frames(a, opening[a], len(state), depth=depth_all[a])
+                    )
+                    held = held_object_masks(depth_all[a], rgb_all[a], rel.contact, grip_all)
+                    held_rows[kind][a] = grip_all[rows] | held[rows]
             if rname == ranges[0] and "dcoda" in synths:  # the latent space's own ceiling (issue: >= 30 dB)
                 import torch
 
@@ -156,6 +178,15 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
             if rname == ranges[0]:
                 mount_iou += [mask_iou(mount_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
                 render_iou += [mask_iou(render_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
+                for kind, m in (
+                    ("render", render_rows),
+                    ("mount", mount_rows),
+                    ("render+held", held_rows["render"]),
+                    ("mount+held", held_rows["mount"]),
+                ):
+                    contact_iou[kind] += [
+                        mask_iou(m[a][i], fixed[a][i]) for a in arms for i in np.flatnonzero(rel.contact[rows])
+                    ]
                 clean = oracle(
                     SynthesisBatch(
                         images,
@@ -179,9 +210,11 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
                         if name in MOUNT_MASK_VARIANTS
                         else render_rows
                         if name in RENDER_MASK_VARIANTS
+                        else held_rows[HELD_MASK_VARIANTS[name]]
+                        if name in HELD_MASK_VARIANTS
                         else fixed
                     ),
-                    sim=None if name in MOUNT_MASK_VARIANTS | RENDER_MASK_VARIANTS else ctx,
+                    sim=None if name in MOUNT_MASK_VARIANTS | RENDER_MASK_VARIANTS | set(HELD_MASK_VARIANTS) else ctx,
                 )
                 t0 = time.perf_counter()
                 res = syn(batch)
@@ -219,6 +252,7 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
     out["autoencoder_psnr"] = round(float(np.median(ae_psnr)), 3) if ae_psnr else None
     out["mount_mask_iou_vs_segmentation"] = round(float(np.median(mount_iou)), 4) if mount_iou else None
     out["render_mask_iou_vs_segmentation"] = round(float(np.median(render_iou)), 4) if render_iou else None
+    out["contact_mask_iou_vs_truth"] = {k: round(float(np.median(v)), 4) if v else None for k, v in contact_iou.items()}
     env.close()
     return out
 
@@ -291,7 +325,8 @@ def main() -> None:
         print(
             f"\n{t}: {res['episodes']} held-out episodes; pairs per range {pairs}; ceiling (dataset frame vs "
             f"clean render) {res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount gripper mask IoU "
-            f"{res['mount_mask_iou_vs_segmentation']}, rendered {res['render_mask_iou_vs_segmentation']}"
+            f"{res['mount_mask_iou_vs_segmentation']}, rendered {res['render_mask_iou_vs_segmentation']}; "
+            f"contact-rich rows vs gripper + held object {res['contact_mask_iou_vs_truth']}"
         )
         print(
             table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "depth err mm", "ms/pair"])
@@ -323,6 +358,8 @@ def main() -> None:
                 kind: {t: per_task[t][f"{kind}_mask_iou_vs_segmentation"] for t in per_task}
                 for kind in ("mount", "render")
             },
+            # contact-rich rows: masks vs what truly moves with the cameras (gripper + held object)
+            "contact_mask_iou": {t: per_task[t]["contact_mask_iou_vs_truth"] for t in per_task},
             "per_task": per_task,
             "config": {"episodes": args.episodes, "seed": args.seed, "ranges": {r: RANGES[r] for r in args.ranges}},
         },

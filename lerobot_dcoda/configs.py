@@ -98,6 +98,11 @@ class AugmentConfig:
     # gripper model per finger opening when the rig is the simulator's, else none; or force "render", "mount"
     # or "none" (see lerobot_dcoda/synthesis/masks.py: gripper_masks_for).
     gripper_masks: str = "auto"
+    # With wrist depth: add, on contact-rich frames, the pixels of what the grippers hold (stable in depth and
+    # colour over the frames around, touching the gripper): under the shared perturbation it moves with the
+    # cameras, so it must stay put in the image like the gripper (lerobot_dcoda/synthesis/masks.py). Off by
+    # default until measured with the learned models on every task (benchmarks/nvs_quality.py: warp_mountheld).
+    held_object_masks: bool = False
     # Source episodes to augment (default: all); all originals are always written unless augmented_only.
     episodes: list[int] | None = None
     augmented_only: bool = False

@@ -251,6 +251,20 @@ class DCodaTransform:
         h = source.features[source.layout.left_wrist_key]["shape"][0]
         return gym_dcoda.make_env(task, wrist_size=h, front_size=h, depth=True)
 
+    @staticmethod
+    def _with_held_objects(masks, rows, rgb, depth, contact, state, profile, mount_masks):
+        """``masks`` plus what the grippers hold on contact-rich rows (found over the whole contact run)."""
+        from .synthesis.masks import held_object_masks
+
+        n = len(state)
+        out = {}
+        for arm in profile.arms:
+            a = arm.name
+            opening = None if arm.gripper_state_index is None else state[:, arm.gripper_state_index]
+            grip = mount_masks.for_frames(a, opening, n, depth=depth[a])
+            out[a] = masks[a] | held_object_masks(depth[a], rgb[a], contact, grip)[rows]
+        return out
+
     # ------------------------------------------------------------- per episode
     def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, mount_masks, stats):
         from .dataset.writer import AugmentedEpisode
@@ -297,6 +311,8 @@ class DCodaTransform:
                     a: mount_masks.for_frames(a, opening[a], len(rows), depth=None if depth is None else depth[a][rows])
                     for a in arms
                 }
+                if depth is not None and self.cfg.held_object_masks and rel.contact[rows].any():
+                    masks = self._with_held_objects(masks, rows, rgb, depth, rel.contact, state, profile, mount_masks)
             batch = SynthesisBatch(
                 images={a: rgb[a][rows] for a in arms},
                 perturbations={a: rel.camera_perturbation[a][rows] for a in arms},

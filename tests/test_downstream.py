@@ -88,6 +88,14 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert json.loads((cell / "result.json").read_text())["settings"]["steps"] == 6
     assert ds.trained_step(cell / "train") == 6
 
+    # other evaluation only (2 episodes): the trained policy is evaluated again, not trained again
+    log_before = (cell / "train.log").stat().st_mtime_ns
+    more[more.index("--eval-episodes") + 1] = "2"
+    assert ds.main(more) == 0
+    res = json.loads((cell / "result.json").read_text())
+    assert res["n_episodes"] == 2 and res["training_reused"]
+    assert (cell / "train.log").stat().st_mtime_ns == log_before
+
 
 def test_partial_results_are_reported(tmp_path, capsys):
     """Finished cells are summarised; unfinished ones are listed as missing and shown as such in the table."""

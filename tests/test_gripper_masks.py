@@ -83,3 +83,51 @@ def test_augment_refuses_an_unknown_mask_mode() -> None:
 
     with pytest.raises(ValueError, match="--gripper-masks must be one of"):
         DCodaTransform(AugmentConfig(repo_id="x", gripper_masks="sam2"))
+
+
+def _held_scene(t: int = 12, size: int = 48, seed: int = 0):
+    """A wrist view over a textured table that slides by 2 px a frame, the gripper at the bottom, and a
+    grey box resting on the gripper (moves with the camera) on frames 3..10 (the contact run)."""
+    rng = np.random.default_rng(seed)
+    table = rng.integers(40, 220, size=(size, size + 2 * t, 3), dtype=np.uint8)
+    rgb = np.stack([table[:, 2 * i : 2 * i + size] for i in range(t)])
+    depth = np.full((t, size, size), 0.25, np.float32)  # the camera moves parallel to the table: depth constant
+    gripper = np.zeros((t, size, size), bool)
+    gripper[:, 40:, 16:32] = True
+    rgb[gripper] = 20
+    depth[gripper] = 0.08
+    box = np.zeros((size, size), bool)
+    box[28:40, 14:34] = True
+    contact = np.zeros(t, bool)
+    contact[3:11] = True
+    for i in np.flatnonzero(contact):
+        rgb[i][box] = 128
+        depth[i][box] = 0.12
+    return rgb, depth, gripper, box, contact
+
+
+def test_held_object_masks_find_the_held_box_and_not_the_table() -> None:
+    """The held box stays put in the view like the gripper; the table (depth constant too, as under a pushing
+    gripper) slides through it and must not be taken for held (what the fixed-mount estimate gets wrong)."""
+    from lerobot_dcoda.synthesis.masks import held_object_masks
+
+    rgb, depth, gripper, box, contact = _held_scene()
+    held = held_object_masks(depth, rgb, contact, gripper)
+    assert not held[~contact].any()  # contactless frames: nothing is held
+    for i in np.flatnonzero(contact):
+        assert mask_iou(held[i] & ~gripper[i], box) > 0.95
+    # a stable patch that does not touch the gripper (a far static object) is not held
+    far = np.zeros_like(box)
+    far[2:8, 2:8] = True
+    rgb2, depth2 = rgb.copy(), depth.copy()
+    rgb2[:, far] = 90
+    held2 = held_object_masks(depth2, rgb2, contact, gripper)
+    assert not (held2[:, far]).any()
+    # beyond reach (the same box 0.5 m away): not held
+    depth3 = depth.copy()
+    depth3[:, box] = np.where(contact[:, None], 0.5, depth3[:, box])
+    assert not (held_object_masks(depth3, rgb, contact, gripper)[:, box]).any()
+    # a contact run shorter than min_frames: nothing
+    short = np.zeros_like(contact)
+    short[3:5] = True
+    assert not held_object_masks(depth, rgb, short, gripper).any()

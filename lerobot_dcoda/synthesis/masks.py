@@ -19,6 +19,7 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -131,6 +132,76 @@ def episode_gripper_masks(
     inputs = ContactInputs(state=state, action=state.copy(), depth={a: np.asarray(depth[a]) for a in ARMS})
     masks = estimate_masks([inputs], source="depth", **kwargs)
     return {arm: masks.for_frames(arm, None if opening is None else opening[arm], n) for arm in ARMS}
+
+
+# Held-object masks: what moves rigidly with the wrist camera while both arms hold something.
+HELD_MASK_PARAMS: dict[str, float] = {
+    "tol_m": 0.006,  # depth agreement with the contact run's median (coded depth jitters a few mm)
+    "tol_rgb": 24.0,  # colour agreement, max over channels (0-255)
+    "min_stable": 0.8,  # fraction of the run's frames that must agree
+    "max_depth_m": 0.35,  # a held object is within reach of the gripper; far walls are not held
+    "min_frames": 4,  # shorter contact runs cannot tell held from passing scenery
+    "window": 5,  # frames each side a frame is compared with (a pushed object drifts against the gripper)
+}
+
+
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of each maximal run of True in ``flags``."""
+    f = np.r_[False, np.asarray(flags, bool), False]
+    edges = np.flatnonzero(f[1:] != f[:-1])
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+def held_object_masks(
+    depth: np.ndarray,
+    rgb: np.ndarray,
+    contact: np.ndarray,
+    gripper: np.ndarray,
+    *,
+    tol_m: float = HELD_MASK_PARAMS["tol_m"],
+    tol_rgb: float = HELD_MASK_PARAMS["tol_rgb"],
+    min_stable: float = HELD_MASK_PARAMS["min_stable"],
+    max_depth_m: float = HELD_MASK_PARAMS["max_depth_m"],
+    min_frames: int = int(HELD_MASK_PARAMS["min_frames"]),
+    window: int | None = int(HELD_MASK_PARAMS["window"]),
+) -> np.ndarray:
+    """``bool (T, H, W)``: pixels of whatever the gripper holds, on the contact-rich frames of one episode.
+
+    Why: under a contact-rich state both arms get ONE shared world perturbation and the object they hold
+    moves with them, so in each wrist view it stays put like the gripper itself (the oracle renders it
+    so). A rendered gripper model knows nothing of the object; the fixed-mount estimate does include it but
+    also takes static scenery for gripper (a plain table under a pushing gripper: IoU 0.34 on push_block).
+    Here, per run of contact-rich frames, a pixel is held when both its depth and its colour stay constant
+    over the frames around it (``window`` each side, within the run; None: the whole run), it is near
+    (within ``max_depth_m``), and its region touches the gripper: textured scenery slides through the view
+    as the arms move, a held object does not. The window, not the whole run, because a pushed object is
+    not rigidly held: it drifts against the fingers over a long push (IoU with the truth on contact-rich
+    frames, push_block / lift_tray: 0.57 / 0.92 over the whole run, 0.59 / 0.945 with 5 frames).
+    Where the arms stand still nothing tells a held object from scenery (push_block's remaining gap).
+
+    ``depth`` ``(T, H, W)`` metres, ``rgb`` ``(T, H, W, 3)`` uint8, ``contact`` ``(T,)`` the frames' contact-rich
+    flags (those that get the shared perturbation), ``gripper`` ``(T, H, W)`` the gripper masks.
+    """
+    depth = np.asarray(depth, np.float32).reshape(np.shape(gripper))
+    out = np.zeros(np.shape(gripper), bool)
+    grow = np.ones((5, 5), np.uint8)
+    for start, stop in _runs(contact):
+        if stop - start < min_frames:
+            continue
+        w = stop - start if window is None else window
+        for i in range(start, stop):
+            lo, hi = max(start, i - w), min(stop, i + w + 1)
+            d = depth[lo:hi]
+            c = np.asarray(rgb[lo:hi], np.int16)
+            md = np.median(d, axis=0)
+            mc = np.median(c, axis=0).astype(np.int16)
+            agree = (np.abs(d - md) < tol_m) & (np.abs(c - mc).max(axis=-1) < tol_rgb)
+            stable = (agree.mean(axis=0) >= min_stable) & (md > 0) & (md < max_depth_m)
+            grip = cv2.dilate(np.asarray(gripper[i]).astype(np.uint8), grow).astype(bool)
+            _, labels = cv2.connectedComponents(stable.astype(np.uint8), connectivity=8)
+            touching = np.unique(labels[grip & stable])
+            out[i] = np.isin(labels, touching[touching > 0])
+    return out
 
 
 def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
