@@ -282,6 +282,7 @@ def main() -> None:
     ap.add_argument("--grid", default="/tmp/nvs_eval/nvs_grid.png", help="PNG grid path ('' to skip)")
     ap.add_argument("--dcoda-model", default=LEARNED["dcoda"], help="dcoda model ('bundled' or a directory; '' skips)")
     ap.add_argument("--dmd-model", default=LEARNED["dmd"], help="dmd model ('bundled:dmd' or a directory; '' skips)")
+    ap.add_argument("--results", default=None, help="JSON path (default benchmarks/results/nvs_quality.json)")
     args = ap.parse_args()
     for name, model in (("dcoda", args.dcoda_model), ("dmd", args.dmd_model)):
         if model:
@@ -292,6 +293,9 @@ def main() -> None:
         # PSNR favours over a sample), hole-filling like the default
         VARIANTS["dcoda_full"] = ("dcoda", {"model": args.dcoda_model, "keep_observed": False})
         VARIANTS["dcoda_1step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 1})
+        # with the held object in its masks (augment --held-object-masks)
+        VARIANTS["dcoda_held"] = ("dcoda", {"model": args.dcoda_model})
+        HELD_MASK_VARIANTS["dcoda_held"] = "mount"
 
     per_task = {}
     for task in args.tasks:
@@ -363,6 +367,7 @@ def main() -> None:
             "per_task": per_task,
             "config": {"episodes": args.episodes, "seed": args.seed, "ranges": {r: RANGES[r] for r in args.ranges}},
         },
+        path=args.results,
     )
 
 

@@ -174,3 +174,25 @@ def test_nan_and_out_of_limit_frames_are_kept_original_and_counted(lift_ball_dat
     prov = json.loads((Path(result.root) / "meta" / "dcoda.json").read_text())
     replaced = {r["frame_index"] for r in prov["episodes"][0]["replaced_frames"]}
     assert 0 not in replaced and 6 not in replaced and 12 in replaced
+
+
+def test_held_object_masks_change_only_contact_rich_twins(lift_ball_dataset, augmented, tmp_path):
+    """--held-object-masks keeps what both grippers hold fixed on contact-rich frames (the ball under the
+    shared perturbation); contactless frames get the same perturbation and the same images as without."""
+    cfg, result, _ = augmented
+    out = tmp_path / "held"
+    args = ["augment", "--repo-id", lift_ball_dataset.repo_id, "--root", lift_ball_dataset.root]
+    args += ["--output-root", str(out), "--synthesizer", "warp", "--episodes", "[0]", "--augmented-only"]
+    assert main([*args, "--held-object-masks"]) == 0
+    held = LeRobotDataset("x", root=out, video_backend="pyav")
+    base = LeRobotDataset("y", root=result.root, video_backend="pyav")
+    prov = json.loads((Path(result.root) / "meta" / "dcoda.json").read_text())
+    twin = next(e for e in prov["episodes"] if e.get("augmented") and e["source_episode"] == 0)
+    start = base.meta.episodes[twin["episode_index"]]["dataset_from_index"]
+    diff = {True: [], False: []}
+    for r in twin["replaced_frames"]:
+        a = held[r["frame_index"]]["observation.images.left_wrist"].numpy()
+        b = base[start + r["frame_index"]]["observation.images.left_wrist"].numpy()
+        diff[bool(r["contact"])].append(float(np.abs(a - b).mean()))
+    assert diff[True] and diff[False]
+    assert np.median(diff[True]) > 3 * max(np.median(diff[False]), 1e-3), diff
