@@ -167,15 +167,15 @@ _CPU = BenchConfig(
 )
 
 CONFIGS = {
-    # Per cell on 2 cores (measured 2026-12-16; each cell's seconds are in the JSON's `cells`): ACT at 128 px,
-    # dim 256, batch 8 takes ~0.82 s per step for the model alone plus ~0.13 s of video decoding on the policy
-    # view (wrists, state, action; 0.33 s with depth and front decoded too; a worker process was no faster:
-    # it competes for the same 2 cores). Evaluation with 5 async envs and no front camera: ~4 s per
-    # full-length episode (12.5 s with 1 env and the front camera). 1500 steps + 50 episodes ~ 24.5 + 3.5 min:
-    # the 20 min is NOT met. Fewer steps do not work: at 900 steps ACT's loss was still 5.8 (1.56 at
-    # 1500) and `none` succeeded 1/50 (downstream_cells/cpu_900steps/). Lower resolution would (96 px: 0.61 s
-    # per step) but needs the same downscaling in the evaluation env, and the synthesis model is 128 px.
-    # The first config (1500 steps, 30 episodes, 1 env, every feature decoded) took ~31 min per cell.
+    # Per cell on 2 cores (measured 2026-12-16 on lift ball; each cell's seconds are in the JSON's `cells`):
+    # ACT at 128 px, dim 256, batch 8: 0.63-0.71 s per step on the policy view (wrists, state, action; video
+    # decoding 0.13 s per batch of 8 of it, 0.33 s with depth and front decoded too; a worker process was no
+    # faster: it competes for the same 2 cores); evaluation with 5 async envs and no front camera ~2.7 s
+    # per episode (12.5 s per full-length one with 1 env and the front camera). Cells: none 17.7 + 2.3 min,
+    # dcoda 16.7 + 2.3, identity 15.6 + 2.2: within the 20 min, barely, on an otherwise idle
+    # machine. Fewer steps do not work: at 900 steps ACT's loss was still 5.8 (1.56 at 1500) and `none`
+    # succeeded 1/50 (downstream_cells/cpu_900steps/). The first config (1500 steps, 30 episodes, 1 env,
+    # every feature decoded) took ~31 min per cell (downstream_cpu_1500steps.json).
     "cpu": _CPU,
     # the paper's scale on a GPU: what differs from the CPU config
     "gpu": dataclasses.replace(
