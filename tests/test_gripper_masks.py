@@ -127,7 +127,30 @@ def test_held_object_masks_find_the_held_box_and_not_the_table() -> None:
     depth3 = depth.copy()
     depth3[:, box] = np.where(contact[:, None], 0.5, depth3[:, box])
     assert not (held_object_masks(depth3, rgb, contact, gripper)[:, box]).any()
+    # the arms stand still (the table does not slide): nothing tells the box from the table, so nothing is held
+    still = np.repeat(rgb[3:4], len(rgb), axis=0)
+    assert not held_object_masks(np.repeat(depth[3:4], len(rgb), axis=0), still, contact, gripper).any()
     # a contact run shorter than min_frames: nothing
     short = np.zeros_like(contact)
     short[3:5] = True
     assert not held_object_masks(depth, rgb, short, gripper).any()
+
+
+def test_warp_of_a_view_that_is_all_gripper_keeps_it() -> None:
+    """Every pixel masked (a held object filling the view): nothing to reproject, the source stays."""
+    from lerobot_dcoda.synthesis.base import Intrinsics
+    from lerobot_dcoda.synthesis.warp import warp_view
+
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 255, (16, 16, 3), dtype=np.uint8)
+    depth = np.full((16, 16), 0.2, np.float32)
+    t = np.eye(4)
+    t[:3, 3] = [0.01, 0.0, 0.0]
+    out = warp_view(
+        img,
+        depth,
+        t,
+        Intrinsics(fx=20.0, fy=20.0, cx=8.0, cy=8.0, width=16, height=16),
+        gripper=np.ones((16, 16), bool),
+    )
+    np.testing.assert_array_equal(out[0], img)

@@ -142,6 +142,7 @@ HELD_MASK_PARAMS: dict[str, float] = {
     "max_depth_m": 0.35,  # a held object is within reach of the gripper; far walls are not held
     "min_frames": 4,  # shorter contact runs cannot tell held from passing scenery
     "window": 5,  # frames each side a frame is compared with (a pushed object drifts against the gripper)
+    "min_motion": 0.1,  # fraction of the non-gripper view that must change: else nothing tells held from scenery
 }
 
 
@@ -164,6 +165,7 @@ def held_object_masks(
     max_depth_m: float = HELD_MASK_PARAMS["max_depth_m"],
     min_frames: int = int(HELD_MASK_PARAMS["min_frames"]),
     window: int | None = int(HELD_MASK_PARAMS["window"]),
+    min_motion: float = HELD_MASK_PARAMS["min_motion"],
 ) -> np.ndarray:
     """``bool (T, H, W)``: pixels of whatever the gripper holds, on the contact-rich frames of one episode.
 
@@ -177,7 +179,8 @@ def held_object_masks(
     as the arms move, a held object does not. The window, not the whole run, because a pushed object is
     not rigidly held: it drifts against the fingers over a long push (IoU with the truth on contact-rich
     frames, push_block / lift_tray: 0.57 / 0.92 over the whole run, 0.59 / 0.945 with 5 frames).
-    Where the arms stand still nothing tells a held object from scenery (push_block's remaining gap).
+    Where the arms stand still nothing tells a held object from scenery (push_block's remaining gap): a frame
+    whose view changes on less than ``min_motion`` of its non-gripper pixels gets no held pixels.
 
     ``depth`` ``(T, H, W)`` metres, ``rgb`` ``(T, H, W, 3)`` uint8, ``contact`` ``(T,)`` the frames' contact-rich
     flags (those that get the shared perturbation), ``gripper`` ``(T, H, W)`` the gripper masks.
@@ -198,6 +201,8 @@ def held_object_masks(
             agree = (np.abs(d - md) < tol_m) & (np.abs(c - mc).max(axis=-1) < tol_rgb)
             stable = (agree.mean(axis=0) >= min_stable) & (md > 0) & (md < max_depth_m)
             grip = cv2.dilate(np.asarray(gripper[i]).astype(np.uint8), grow).astype(bool)
+            if (~stable[~grip]).mean() < min_motion:  # the view barely changes: no evidence either way
+                continue
             _, labels = cv2.connectedComponents(stable.astype(np.uint8), connectivity=8)
             touching = np.unique(labels[grip & stable])
             out[i] = np.isin(labels, touching[touching > 0])

@@ -201,7 +201,8 @@ def warp_view(
     lab = labels[scene]
     pts = np.stack([(u[scene] - intr.cx) / intr.fx * zs, (v[scene] - intr.cy) / intr.fy * zs, zs], axis=1)
     rot, trans = fwd[lab, :3, :3], fwd[lab, :3, 3]
-    pt = np.einsum("nij,nj->ni", rot, pts) + trans if len(fwd) > 1 else pts @ rot[0].T + trans[0]
+    # (fwd[0] rather than rot[0]: a view that is all gripper has no scene pixels to index)
+    pt = np.einsum("nij,nj->ni", rot, pts) + trans if len(fwd) > 1 else pts @ fwd[0, :3, :3].T + fwd[0, :3, 3]
     zt = pt[:, 2]
     front = zt > cfg.min_depth
     zt_safe = np.where(front, zt, 1.0)
