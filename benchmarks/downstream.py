@@ -420,6 +420,7 @@ class Task:
         import yaml
         from lerobot.datasets.dataset_tools import remove_feature
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
+        from lerobot.utils.constants import DEFAULT_FEATURES  # LeRobot's own columns, never removable
 
         src = self.dataset(method)
         spec = yaml.safe_load(POLICY_TEMPLATE.read_text())["policy"]
@@ -431,8 +432,7 @@ class Task:
             missing = [k for k in keep if k not in ds.meta.features]
             if missing:
                 raise ValueError(f"{src} lacks the policy inputs {missing}")
-            builtin = {"timestamp", "frame_index", "episode_index", "index", "task_index"}
-            drop = [k for k in ds.meta.features if k not in keep and k not in builtin]
+            drop = [k for k in ds.meta.features if k not in keep and k not in DEFAULT_FEATURES]
             remove_feature(ds, drop, output_dir=tmp, repo_id=f"{self.repo_id}_{method}_policy")
 
         return build_step(self.dir / "policy_view" / method, params, build, f"{self.task}: policy view of {method}")

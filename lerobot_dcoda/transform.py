@@ -251,25 +251,12 @@ class DCodaTransform:
         h = source.features[source.layout.left_wrist_key]["shape"][0]
         return gym_dcoda.make_env(task, wrist_size=h, front_size=h, depth=True)
 
-    @staticmethod
-    def _with_held_objects(masks, rows, rgb, depth, contact, state, profile, mount_masks):
-        """``masks`` plus what the grippers hold on contact-rich rows (found over the whole contact run)."""
-        from .synthesis.masks import held_object_masks
-
-        n = len(state)
-        out = {}
-        for arm in profile.arms:
-            a = arm.name
-            opening = None if arm.gripper_state_index is None else state[:, arm.gripper_state_index]
-            grip = mount_masks.for_frames(a, opening, n, depth=depth[a])
-            out[a] = masks[a] | held_object_masks(depth[a], rgb[a], contact, grip)[rows]
-        return out
-
     # ------------------------------------------------------------- per episode
     def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, mount_masks, stats):
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
+        from .synthesis.masks import held_object_masks
 
         layout = source.layout
         n = len(ep)
@@ -303,16 +290,18 @@ class DCodaTransform:
             intr = {a.name: a.wrist_camera.intrinsics for a in profile.arms}
             masks = None
             if mount_masks is not None:
-                opening = {
-                    a.name: None if a.gripper_state_index is None else state[rows, a.gripper_state_index]
-                    for a in profile.arms
-                }
-                masks = {
-                    a: mount_masks.for_frames(a, opening[a], len(rows), depth=None if depth is None else depth[a][rows])
-                    for a in arms
-                }
-                if depth is not None and self.cfg.held_object_masks and rel.contact[rows].any():
-                    masks = self._with_held_objects(masks, rows, rgb, depth, rel.contact, state, profile, mount_masks)
+                # the held object is found over the frames around each row: then every frame's mask is needed
+                held = depth is not None and self.cfg.held_object_masks and bool(rel.contact[rows].any())
+                frames_of = np.arange(n) if held else rows
+                masks = {}
+                for arm in profile.arms:
+                    a = arm.name
+                    opening = None if arm.gripper_state_index is None else state[frames_of, arm.gripper_state_index]
+                    dep = None if depth is None else depth[a][frames_of]
+                    grip = mount_masks.for_frames(a, opening, len(frames_of), depth=dep)
+                    if held:
+                        grip = grip | held_object_masks(depth[a], rgb[a], rel.contact, grip)
+                    masks[a] = grip[rows] if held else grip
             batch = SynthesisBatch(
                 images={a: rgb[a][rows] for a in arms},
                 perturbations={a: rel.camera_perturbation[a][rows] for a in arms},

@@ -61,14 +61,15 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
 
     cells = sorted((work / "coordinated_lift_ball" / "cells").glob("*/result.json"))
     assert len(cells) == 2
-    before = {p: p.stat().st_mtime_ns for p in cells}
-    train_logs = {p: (p.parent / "train.log").stat().st_mtime_ns for p in cells}
+    # contents, not modification times: a rerun would rewrite result.json (finished_at) and append to train.log
+    before = {p: p.read_bytes() for p in cells}
+    train_logs = {p: (p.parent / "train.log").read_bytes() for p in cells}
     capsys.readouterr()
     assert ds.main(args) == 0  # the second invocation reuses every finished cell: nothing is trained again
     out = capsys.readouterr().out
     assert out.count("done before, reusing its result") == 2
-    assert {p: p.stat().st_mtime_ns for p in cells} == before
-    assert {p: (p.parent / "train.log").stat().st_mtime_ns for p in cells} == train_logs
+    assert {p: p.read_bytes() for p in cells} == before
+    assert {p: (p.parent / "train.log").read_bytes() for p in cells} == train_logs
 
     # a fresh checkout has no work dir but the committed ledger beside the results: nothing runs again
     ledger = tmp_path / "downstream_cells" / "cpu" / "coordinated_lift_ball"
@@ -89,12 +90,12 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert ds.trained_step(cell / "train") == 6
 
     # other evaluation only (2 episodes): the trained policy is evaluated again, not trained again
-    log_before = (cell / "train.log").stat().st_mtime_ns
+    log_before = (cell / "train.log").read_bytes()
     more[more.index("--eval-episodes") + 1] = "2"
     assert ds.main(more) == 0
     res = json.loads((cell / "result.json").read_text())
     assert res["n_episodes"] == 2 and res["training_reused"]
-    assert (cell / "train.log").stat().st_mtime_ns == log_before
+    assert (cell / "train.log").read_bytes() == log_before
 
 
 def test_partial_results_are_reported(tmp_path, capsys):
