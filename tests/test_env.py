@@ -18,6 +18,12 @@ def test_every_task_is_registered_under_gym_dcoda():
     assert "gym_dcoda/CoordinatedLiftBall-v0" in gym.registry
 
 
+def test_env_config_names_the_env_cameras():
+    from lerobot_dcoda.env_plugin import configuration_dcoda
+
+    assert configuration_dcoda.CAMERAS == CAMERAS
+
+
 def test_unknown_task_lists_the_tasks():
     with pytest.raises(ValueError, match="coordinated_lift_ball"):
         gym_dcoda.make_env("juggle")

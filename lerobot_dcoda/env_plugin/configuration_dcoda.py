@@ -10,6 +10,8 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
+# The same names as gym_dcoda.base_env.CAMERAS (tests/test_env.py checks): not imported from there because
+# importing gym_dcoda loads MuJoCo, and this module is imported whenever LeRobot parses an env config.
 CAMERAS = ("left_wrist", "right_wrist", "front")
 
 
