@@ -83,7 +83,9 @@ def ensure_dataset(task: str, root: Path, episodes: int, seed: int) -> Path:
     return root
 
 
-def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], grid: Path | None) -> dict:
+def evaluate_task(
+    task: str, root: Path, max_episodes: int, ranges: list[str], grid: Path | None, held_guard: str = "camera"
+) -> dict:
     import gym_dcoda
     from lerobot_dcoda.dataset.reader import open_source
     from lerobot_dcoda.perturb.config import PerturbConfig
@@ -166,7 +168,13 @@ def evaluate_task(task: str, root: Path, max_episodes: int, ranges: list[str], g
                         if base is not None
                         else rendered.for_frames(a, opening[a], len(state), depth=depth_all[a])
                     )
-                    held = held_object_masks(depth_all[a], rgb_all[a], rel.contact, grip_all)
+                    held = held_object_masks(
+                        depth_all[a],
+                        rgb_all[a],
+                        rel.contact,
+                        grip_all,
+                        camera_poses=rel.source_camera_pose[a] if held_guard == "camera" else None,
+                    )
                     held_rows[kind][a] = grip_all[rows] | held[rows]
             if rname == ranges[0] and "dcoda" in synths:  # the latent space's own ceiling (issue: >= 30 dB)
                 import torch
@@ -282,6 +290,13 @@ def main() -> None:
     ap.add_argument("--grid", default="/tmp/nvs_eval/nvs_grid.png", help="PNG grid path ('' to skip)")
     ap.add_argument("--dcoda-model", default=LEARNED["dcoda"], help="dcoda model ('bundled' or a directory; '' skips)")
     ap.add_argument("--dmd-model", default=LEARNED["dmd"], help="dmd model ('bundled:dmd' or a directory; '' skips)")
+    ap.add_argument(
+        "--held-guard",
+        default="camera",
+        choices=["camera", "view"],
+        help="held-object masks need evidence of motion: the camera's travel (FK poses; what augment uses) or the "
+        "view's change (the first version)",
+    )
     ap.add_argument("--results", default=None, help="JSON path (default benchmarks/results/nvs_quality.json)")
     args = ap.parse_args()
     for name, model in (("dcoda", args.dcoda_model), ("dmd", args.dmd_model)):
@@ -297,44 +312,51 @@ def main() -> None:
         VARIANTS["dcoda_held"] = ("dcoda", {"model": args.dcoda_model})
         HELD_MASK_VARIANTS["dcoda_held"] = "mount"
 
-    per_task = {}
+    per_task: dict[str, dict] = {}
     for task in args.tasks:
+        start = time.perf_counter()
         root = ensure_dataset(task, Path(args.data_dir) / task, args.episodes, args.seed)
         grid = Path(args.grid.replace(".png", f"_{task}.png")) if args.grid else None
-        per_task[task] = evaluate_task(task, root, args.episodes, args.ranges, grid)
+        per_task[task] = evaluate_task(task, root, args.episodes, args.ranges, grid, args.held_guard)
+        # each task's table as soon as it is done (a task takes minutes with the learned variants), and the JSON
+        # rewritten with the tasks so far: an interrupted run keeps what it measured
+        print_task(task, per_task[task], list(VARIANTS))
+        print(f"({task}: {time.perf_counter() - start:.0f} s)", flush=True)
+        write_result("nvs_quality", summary(per_task, args), path=args.results)
 
+
+def print_task(t: str, res: dict, variants: list[str]) -> None:
+    rows = []
+    for rng, r in res["by_range"].items():
+        for v in variants:
+            rows.append(
+                [
+                    rng,
+                    v,
+                    r["psnr"][v],
+                    r["ssim"][v],
+                    r["psnr_changed"][v],
+                    r["psnr_scene"][v],
+                    r["depth_err_mm"][v],
+                    r["ms_per_pair"][v],
+                ]
+            )
+    pairs = {k: r["pairs"] for k, r in res["by_range"].items()}
+    print(
+        f"\n{t}: {res['episodes']} held-out episodes; pairs per range {pairs}; ceiling (dataset frame vs "
+        f"clean render) {res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount gripper mask IoU "
+        f"{res['mount_mask_iou_vs_segmentation']}, rendered {res['render_mask_iou_vs_segmentation']}; "
+        f"contact-rich rows vs gripper + held object {res['contact_mask_iou_vs_truth']}"
+    )
+    print(table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "depth err mm", "ms/pair"]))
+
+
+def summary(per_task: dict[str, dict], args: argparse.Namespace) -> dict:
     first = args.ranges[0]
     variants = list(VARIANTS)
 
     def pick(key: str, rng: str = first) -> dict:
         return {v: {t: per_task[t]["by_range"][rng][key][v] for t in per_task} for v in variants}
-
-    for t, res in per_task.items():
-        rows = []
-        for rng, r in res["by_range"].items():
-            for v in variants:
-                rows.append(
-                    [
-                        rng,
-                        v,
-                        r["psnr"][v],
-                        r["ssim"][v],
-                        r["psnr_changed"][v],
-                        r["psnr_scene"][v],
-                        r["depth_err_mm"][v],
-                        r["ms_per_pair"][v],
-                    ]
-                )
-        pairs = {k: r["pairs"] for k, r in res["by_range"].items()}
-        print(
-            f"\n{t}: {res['episodes']} held-out episodes; pairs per range {pairs}; ceiling (dataset frame vs "
-            f"clean render) {res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount gripper mask IoU "
-            f"{res['mount_mask_iou_vs_segmentation']}, rendered {res['render_mask_iou_vs_segmentation']}; "
-            f"contact-rich rows vs gripper + held object {res['contact_mask_iou_vs_truth']}"
-        )
-        print(
-            table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "depth err mm", "ms/pair"])
-        )
 
     sec = {
         v: float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][v] for t in per_task])) / 1000
@@ -342,33 +364,33 @@ def main() -> None:
     }
     for extra in ("oracle", "sim_masks"):
         sec[extra] = float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][extra] for t in per_task])) / 1000
-    write_result(
-        "nvs_quality",
-        {
-            "what": "median over (frame, arm) vs oracle renders; sources are the recorded (video-compressed) frames",
-            "psnr": pick("psnr"),
-            "ssim": pick("ssim"),
-            "psnr_scene": pick("psnr_scene"),
-            "psnr_changed": pick("psnr_changed"),
-            "by_range": {
-                rng: {k: pick(k, rng) for k in ("psnr", "ssim", "psnr_scene", "psnr_changed", "depth_err_mm")}
-                for rng in args.ranges
-            },
-            "sec_per_pair": {k: round(v, 5) for k, v in sec.items()},
-            "evals_per_pair": {**{v: EVALS.get(v, 0) for v in variants}, "oracle": 0},
-            "models": {v: VARIANTS[v][1].get("model") for v in variants if "model" in VARIANTS[v][1]},
-            "autoencoder_psnr": {t: per_task[t]["autoencoder_psnr"] for t in per_task},
-            "gripper_mask_iou": {
-                kind: {t: per_task[t][f"{kind}_mask_iou_vs_segmentation"] for t in per_task}
-                for kind in ("mount", "render")
-            },
-            # contact-rich rows: masks vs what truly moves with the cameras (gripper + held object)
-            "contact_mask_iou": {t: per_task[t]["contact_mask_iou_vs_truth"] for t in per_task},
-            "per_task": per_task,
-            "config": {"episodes": args.episodes, "seed": args.seed, "ranges": {r: RANGES[r] for r in args.ranges}},
+    return {
+        "what": "median over (frame, arm) vs oracle renders; sources are the recorded (video-compressed) frames",
+        "psnr": pick("psnr"),
+        "ssim": pick("ssim"),
+        "psnr_scene": pick("psnr_scene"),
+        "psnr_changed": pick("psnr_changed"),
+        "by_range": {
+            rng: {k: pick(k, rng) for k in ("psnr", "ssim", "psnr_scene", "psnr_changed", "depth_err_mm")}
+            for rng in args.ranges
         },
-        path=args.results,
-    )
+        "sec_per_pair": {k: round(v, 5) for k, v in sec.items()},
+        "evals_per_pair": {**{v: EVALS.get(v, 0) for v in variants}, "oracle": 0},
+        "models": {v: VARIANTS[v][1].get("model") for v in variants if "model" in VARIANTS[v][1]},
+        "autoencoder_psnr": {t: per_task[t]["autoencoder_psnr"] for t in per_task},
+        "gripper_mask_iou": {
+            kind: {t: per_task[t][f"{kind}_mask_iou_vs_segmentation"] for t in per_task} for kind in ("mount", "render")
+        },
+        # contact-rich rows: masks vs what truly moves with the cameras (gripper + held object)
+        "contact_mask_iou": {t: per_task[t]["contact_mask_iou_vs_truth"] for t in per_task},
+        "per_task": per_task,
+        "config": {
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "held_guard": args.held_guard,
+            "ranges": {r: RANGES[r] for r in args.ranges},
+        },
+    }
 
 
 if __name__ == "__main__":

@@ -300,7 +300,9 @@ class DCodaTransform:
                     dep = None if depth is None else depth[a][frames_of]
                     grip = mount_masks.for_frames(a, opening, len(frames_of), depth=dep)
                     if held:
-                        grip = grip | held_object_masks(depth[a], rgb[a], rel.contact, grip)
+                        grip = grip | held_object_masks(
+                            depth[a], rgb[a], rel.contact, grip, camera_poses=rel.source_camera_pose[a]
+                        )
                     masks[a] = grip[rows] if held else grip
             batch = SynthesisBatch(
                 images={a: rgb[a][rows] for a in arms},

@@ -136,6 +136,40 @@ def test_held_object_masks_find_the_held_box_and_not_the_table() -> None:
     assert not held_object_masks(depth, rgb, short, gripper).any()
 
 
+def test_held_object_masks_with_camera_poses_use_the_cameras_travel() -> None:
+    """With forward-kinematics poses the evidence is the camera's travel, not the view's change: a pushed
+    object filling the view (hardly any pixel changes) is still found while the camera moves, and a camera
+    standing still gives nothing even when the view changes (something moving in front of it)."""
+    from lerobot_dcoda.synthesis.masks import held_object_masks
+
+    rgb, depth, gripper, box, contact = _held_scene()
+    t = len(rgb)
+    moving = np.repeat(np.eye(4)[None], t, axis=0)
+    moving[:, 0, 3] = 0.01 * np.arange(t)  # 1 cm per frame
+    held = held_object_masks(depth, rgb, contact, gripper, camera_poses=moving)
+    for i in np.flatnonzero(contact):
+        assert mask_iou(held[i] & ~gripper[i], box) > 0.95
+    # the view barely changes (the table is as still as the box) but the camera moves: the view test finds
+    # nothing, the camera's travel does
+    still = np.repeat(rgb[3:4], t, axis=0)
+    still_depth = np.repeat(depth[3:4], t, axis=0)
+    assert not held_object_masks(still_depth, still, contact, gripper).any()
+    assert held_object_masks(still_depth, still, contact, gripper, camera_poses=moving)[contact].any()
+    # a camera at rest: nothing, although the table slides through the view
+    rest = np.repeat(np.eye(4)[None], t, axis=0)
+    assert not held_object_masks(depth, rgb, contact, gripper, camera_poses=rest).any()
+    # rotation alone counts as travel (5 degrees per frame about z)
+    ang = np.radians(5.0) * np.arange(t)
+    turning = rest.copy()
+    turning[:, 0, 0], turning[:, 0, 1], turning[:, 1, 0], turning[:, 1, 1] = (
+        np.cos(ang),
+        -np.sin(ang),
+        np.sin(ang),
+        np.cos(ang),
+    )
+    assert held_object_masks(depth, rgb, contact, gripper, camera_poses=turning)[contact].any()
+
+
 def test_warp_of_a_view_that_is_all_gripper_keeps_it() -> None:
     """Every pixel masked (a held object filling the view): nothing to reproject, the source stays."""
     from lerobot_dcoda.synthesis.base import Intrinsics

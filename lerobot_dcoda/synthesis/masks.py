@@ -143,7 +143,19 @@ HELD_MASK_PARAMS: dict[str, float] = {
     "min_frames": 4,  # shorter contact runs cannot tell held from passing scenery
     "window": 5,  # frames each side a frame is compared with (a pushed object drifts against the gripper)
     "min_motion": 0.1,  # fraction of the non-gripper view that must change: else nothing tells held from scenery
+    # with camera poses: how far the camera must travel within a frame's window instead (m, degrees)
+    "min_travel_m": 0.01,
+    "min_travel_deg": 3.0,
 }
+
+
+def _travel(poses: np.ndarray, i: int, lo: int, hi: int) -> tuple[float, float]:
+    """Largest translation (m) and rotation (degrees) of camera ``i`` relative to the frames ``lo:hi``."""
+    p = np.asarray(poses[lo:hi], np.float64)
+    ref = np.asarray(poses[i], np.float64)
+    dist = float(np.linalg.norm(p[:, :3, 3] - ref[:3, 3], axis=1).max())
+    cos = (np.einsum("nij,ij->n", p[:, :3, :3], ref[:3, :3]) - 1.0) / 2.0  # trace(R_j^T R_i) = 1 + 2 cos
+    return dist, float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
 
 
 def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
@@ -166,6 +178,9 @@ def held_object_masks(
     min_frames: int = int(HELD_MASK_PARAMS["min_frames"]),
     window: int | None = int(HELD_MASK_PARAMS["window"]),
     min_motion: float = HELD_MASK_PARAMS["min_motion"],
+    camera_poses: np.ndarray | None = None,
+    min_travel_m: float = HELD_MASK_PARAMS["min_travel_m"],
+    min_travel_deg: float = HELD_MASK_PARAMS["min_travel_deg"],
 ) -> np.ndarray:
     """``bool (T, H, W)``: pixels of whatever the gripper holds, on the contact-rich frames of one episode.
 
@@ -180,7 +195,11 @@ def held_object_masks(
     not rigidly held: it drifts against the fingers over a long push (IoU with the truth on contact-rich
     frames, push_block / lift_tray: 0.57 / 0.92 over the whole run, 0.59 / 0.945 with 5 frames).
     Where the arms stand still nothing tells a held object from scenery (push_block's remaining gap): a frame
-    whose view changes on less than ``min_motion`` of its non-gripper pixels gets no held pixels.
+    whose view changes on less than ``min_motion`` of its non-gripper pixels gets no held pixels. With
+    ``camera_poses`` (``(T, 4, 4)``, the camera's pose from forward kinematics, as augment has them) the
+    evidence is the camera's own travel over the window instead (``min_travel_m`` or ``min_travel_deg``):
+    the view test fails where a pushed object fills the view, so that hardly any of it changes although the
+    arms move (push_block).
 
     ``depth`` ``(T, H, W)`` metres, ``rgb`` ``(T, H, W, 3)`` uint8, ``contact`` ``(T,)`` the frames' contact-rich
     flags (those that get the shared perturbation), ``gripper`` ``(T, H, W)`` the gripper masks.
@@ -201,7 +220,11 @@ def held_object_masks(
             agree = (np.abs(d - md) < tol_m) & (np.abs(c - mc).max(axis=-1) < tol_rgb)
             stable = (agree.mean(axis=0) >= min_stable) & (md > 0) & (md < max_depth_m)
             grip = cv2.dilate(np.asarray(gripper[i]).astype(np.uint8), grow).astype(bool)
-            if (~stable[~grip]).mean() < min_motion:  # the view barely changes: no evidence either way
+            if camera_poses is not None:
+                dist, deg = _travel(camera_poses, i, lo, hi)
+                if dist < min_travel_m and deg < min_travel_deg:  # the camera stood still: no evidence
+                    continue
+            elif (~stable[~grip]).mean() < min_motion:  # the view barely changes: no evidence either way
                 continue
             _, labels = cv2.connectedComponents(stable.astype(np.uint8), connectivity=8)
             touching = np.unique(labels[grip & stable])
