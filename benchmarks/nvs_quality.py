@@ -84,7 +84,7 @@ def ensure_dataset(task: str, root: Path, episodes: int, seed: int) -> Path:
 
 
 def evaluate_task(
-    task: str, root: Path, max_episodes: int, ranges: list[str], grid: Path | None, held_guard: str = "camera"
+    task: str, root: Path, max_episodes: int, ranges: list[str], grid: Path | None, held_guard: str = "static"
 ) -> dict:
     import gym_dcoda
     from lerobot_dcoda.dataset.reader import open_source
@@ -93,7 +93,13 @@ def evaluate_task(
     from lerobot_dcoda.robots.kinematics import BimanualKinematics
     from lerobot_dcoda.robots.poses import pose_error
     from lerobot_dcoda.robots.profile import load_profile
-    from lerobot_dcoda.synthesis import SimContext, SynthesisBatch, make_synthesizer, sim_context_from_relabel
+    from lerobot_dcoda.synthesis import (
+        Intrinsics,
+        SimContext,
+        SynthesisBatch,
+        make_synthesizer,
+        sim_context_from_relabel,
+    )
     from lerobot_dcoda.synthesis.masks import (
         episode_gripper_masks,
         gripper_masks_for,
@@ -110,6 +116,7 @@ def evaluate_task(
     size = src.meta.features["observation.images.left_wrist"]["shape"][0]
     env = gym_dcoda.make_env(task, wrist_size=size, depth=True)
     intr = {a: prof.arm(a).wrist_camera.intrinsics for a in arms}
+    held_k = {a: Intrinsics.from_any(intr[a], size, size).scaled_to(size, size).matrix for a in arms}
     eps = [src.read_episode(e) for e in src.episode_indices[:max_episodes]]
     synths = {name: make_synthesizer(kind, **kw) for name, (kind, kw) in VARIANTS.items()}
     for name, syn in synths.items():
@@ -173,7 +180,8 @@ def evaluate_task(
                         rgb_all[a],
                         rel.contact,
                         grip_all,
-                        camera_poses=rel.source_camera_pose[a] if held_guard == "camera" else None,
+                        camera_poses=None if held_guard == "view" else rel.source_camera_pose[a],
+                        intrinsics=held_k[a] if held_guard == "static" else None,
                     )
                     held_rows[kind][a] = grip_all[rows] | held[rows]
             if rname == ranges[0] and "dcoda" in synths:  # the latent space's own ceiling (issue: >= 30 dB)
@@ -292,12 +300,13 @@ def main() -> None:
     ap.add_argument("--dmd-model", default=LEARNED["dmd"], help="dmd model ('bundled:dmd' or a directory; '' skips)")
     ap.add_argument(
         "--held-guard",
-        default="camera",
-        choices=["camera", "view"],
-        help="held-object masks need evidence of motion: the camera's travel (FK poses; what augment uses) or the "
-        "view's change (the first version)",
+        default="static",
+        choices=["static", "camera", "view"],
+        help="held-object masks need evidence: a contradicted static world (FK poses + intrinsics; what augment "
+        "uses), the camera's travel alone, or the view's change (the first version)",
     )
     ap.add_argument("--results", default=None, help="JSON path (default benchmarks/results/nvs_quality.json)")
+    ap.add_argument("--variants", default="", help="comma-separated variants to run (default: all)")
     args = ap.parse_args()
     for name, model in (("dcoda", args.dcoda_model), ("dmd", args.dmd_model)):
         if model:
@@ -312,6 +321,14 @@ def main() -> None:
         VARIANTS["dcoda_held"] = ("dcoda", {"model": args.dcoda_model})
         HELD_MASK_VARIANTS["dcoda_held"] = "mount"
 
+    if args.variants:
+        keep = args.variants.split(",")
+        unknown = sorted(set(keep) - set(VARIANTS))
+        if unknown:
+            raise SystemExit(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
+        for v in list(VARIANTS):
+            if v not in keep:
+                del VARIANTS[v]
     per_task: dict[str, dict] = {}
     for task in args.tasks:
         start = time.perf_counter()

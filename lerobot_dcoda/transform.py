@@ -18,6 +18,13 @@ import numpy as np
 from .configs import AugmentConfig
 
 
+def _intrinsics_matrix(value: Any, width: int, height: int) -> np.ndarray:
+    """3x3 K of a profile's wrist camera at the dataset's image size (profiles may be calibrated at another)."""
+    from .synthesis import Intrinsics
+
+    return Intrinsics.from_any(value, width, height).scaled_to(width, height).matrix
+
+
 def _fill_nonfinite(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
     """Copy the nearest earlier valid row over invalid rows (only so FK/IK can run; never augmented)."""
     if not bad.any():
@@ -301,7 +308,12 @@ class DCodaTransform:
                     grip = mount_masks.for_frames(a, opening, len(frames_of), depth=dep)
                     if held:
                         grip = grip | held_object_masks(
-                            depth[a], rgb[a], rel.contact, grip, camera_poses=rel.source_camera_pose[a]
+                            depth[a],
+                            rgb[a],
+                            rel.contact,
+                            grip,
+                            camera_poses=rel.source_camera_pose[a],
+                            intrinsics=_intrinsics_matrix(intr[a], rgb[a].shape[2], rgb[a].shape[1]),
                         )
                     masks[a] = grip[rows] if held else grip
             batch = SynthesisBatch(

@@ -170,6 +170,46 @@ def test_held_object_masks_with_camera_poses_use_the_cameras_travel() -> None:
     assert held_object_masks(depth, rgb, contact, gripper, camera_poses=turning)[contact].any()
 
 
+def _carried_box_over_plain_table(t: int = 14):
+    """A camera sliding 1 cm per frame over a plain table (uniform colour, fronto-parallel: every frame looks
+    the same) while carrying a box under its gripper, rendered consistently with the poses."""
+    h = w = 64
+    k = np.array([[60.0, 0.0, 32.0], [0.0, 60.0, 32.0], [0.0, 0.0, 1.0]])
+    poses = np.repeat(np.eye(4)[None], t, axis=0)
+    poses[:, 0, 3] = 0.01 * np.arange(t)
+    depth = np.full((t, h, w), 0.30, np.float32)
+    rgb = np.full((t, h, w, 3), 100, np.uint8)
+    gripper = np.zeros((t, h, w), bool)
+    gripper[:, 56:] = True
+    depth[:, 56:], rgb[:, 56:] = 0.05, 30
+    box = np.zeros((h, w), bool)
+    box[40:56, 22:42] = True
+    contact = np.zeros(t, bool)
+    contact[2:13] = True
+    depth[:, box] = 0.15
+    rgb[:, box] = 200
+    return depth, rgb, gripper, box, contact, poses, k
+
+
+def test_held_object_masks_static_world_test_rejects_a_plain_table() -> None:
+    """A plain table slid over looks the same in every frame (stable in depth and colour, touching the
+    gripper), so stability alone takes it for held; with the cameras' poses and intrinsics it is where a
+    static world puts it, and only the carried box contradicts a static world."""
+    from lerobot_dcoda.synthesis.masks import held_object_masks
+
+    depth, rgb, gripper, box, contact, poses, k = _carried_box_over_plain_table()
+    table = ~box & ~gripper[0]
+    stable_only = held_object_masks(depth, rgb, contact, gripper, camera_poses=poses)
+    assert stable_only[contact][:, table].mean() > 0.9  # the failure the static-world test exists for
+    held = held_object_masks(depth, rgb, contact, gripper, camera_poses=poses, intrinsics=k)
+    assert not held[~contact].any()
+    for i in np.flatnonzero(contact):
+        assert mask_iou(held[i] & ~gripper[i], box) > 0.95, i
+    # the camera at rest: nothing tells the box from the table, nothing is held
+    rest = np.repeat(np.eye(4)[None], len(poses), axis=0)
+    assert not held_object_masks(depth, rgb, contact, gripper, camera_poses=rest, intrinsics=k).any()
+
+
 def test_warp_of_a_view_that_is_all_gripper_keeps_it() -> None:
     """Every pixel masked (a held object filling the view): nothing to reproject, the source stays."""
     from lerobot_dcoda.synthesis.base import Intrinsics

@@ -146,7 +146,35 @@ HELD_MASK_PARAMS: dict[str, float] = {
     # with camera poses: how far the camera must travel within a frame's window instead (m, degrees)
     "min_travel_m": 0.01,
     "min_travel_deg": 3.0,
+    # with camera poses AND intrinsics: the static-world test. A static point must move in the view by this
+    # many pixels (or its depth change by tol_m) for a frame to tell "held" from "static" there ...
+    "min_shift_px": 1.5,
+    # ... and a stable region is held when at least this fraction of its telling pixels contradicts a static
+    # world (a uniform surface agrees with both, so a held one's votes come from its edges and texture)
+    "min_held_votes": 0.1,
+    "min_telling_px": 20,  # fewer telling pixels in a region are no evidence (noise)
+    # region edges for the static-world test: a depth step (m) or a colour step (0-255) to a neighbour
+    "edge_m": 0.01,
+    "edge_rgb": 48.0,
 }
+
+
+def _edges(depth: np.ndarray, rgb: np.ndarray, step_m: float, step_rgb: float) -> np.ndarray:
+    """Pixels with a depth or colour step to their right or lower neighbour (both sides of the step)."""
+    z = np.asarray(depth, np.float64)
+    c = np.asarray(rgb, np.int16)
+    out = np.zeros(z.shape, bool)
+    for axis in (0, 1):
+        dz = np.abs(np.diff(z, axis=axis)) > step_m
+        dc = np.abs(np.diff(c, axis=axis)).max(axis=-1) > step_rgb
+        step = dz | dc
+        if axis == 0:
+            out[:-1] |= step
+            out[1:] |= step
+        else:
+            out[:, :-1] |= step
+            out[:, 1:] |= step
+    return out
 
 
 def _travel(poses: np.ndarray, i: int, lo: int, hi: int) -> tuple[float, float]:
@@ -156,6 +184,99 @@ def _travel(poses: np.ndarray, i: int, lo: int, hi: int) -> tuple[float, float]:
     dist = float(np.linalg.norm(p[:, :3, 3] - ref[:3, 3], axis=1).max())
     cos = (np.einsum("nij,ij->n", p[:, :3, :3], ref[:3, :3]) - 1.0) / 2.0  # trace(R_j^T R_i) = 1 + 2 cos
     return dist, float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
+
+
+def _static_world_votes(
+    z_i: np.ndarray,
+    c_i: np.ndarray,
+    z_j: np.ndarray,
+    c_j: np.ndarray,
+    j_from_i: np.ndarray,
+    k: np.ndarray,
+    tol_m: float,
+    tol_rgb: float,
+    min_shift_px: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel of frame ``i``: whether frame ``j`` can tell held from static there, and whether it says held.
+
+    Why: a pixel that stays put in the view while the camera moves is either carried with the camera (held)
+    or a surface that looks the same from everywhere (a plain table slid over). Lifting the pixel with its
+    depth, moving it by the cameras' relative motion and looking it up in frame ``j`` tests the static
+    hypothesis directly: where a static point would have moved (by ``min_shift_px`` or ``tol_m``) and frame
+    ``j`` does not show it there (nor anything nearer that hides it), the world is not static at that pixel.
+    Where frame ``j`` looks alike at both places (a uniform surface) the pixel tells nothing. Tolerances widen
+    by the local depth / colour gradient, so nearest-pixel lookup on slanted or textured surfaces does not
+    vote "held".
+    """
+    h, w = z_i.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    u, v = u + 0.5, v + 0.5
+    z = z_i.astype(np.float64)
+    pts = np.stack([(u - k[0, 2]) / k[0, 0] * z, (v - k[1, 2]) / k[1, 1] * z, z], axis=-1)
+    moved = pts @ j_from_i[:3, :3].T + j_from_i[:3, 3]
+    zj = moved[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uj = k[0, 0] * moved[..., 0] / zj + k[0, 2]
+        vj = k[1, 1] * moved[..., 1] / zj + k[1, 2]
+    inside = (z > 0) & (zj > 0) & (uj >= 0) & (uj < w) & (vj >= 0) & (vj < h)
+    iu = np.clip(np.where(inside, uj, 0).astype(int), 0, w - 1)
+    iv = np.clip(np.where(inside, vj, 0).astype(int), 0, h - 1)
+    telling = inside & ((np.hypot(uj - u, vj - v) >= min_shift_px) | (np.abs(zj - z) >= tol_m))
+    dz = np.maximum(np.abs(np.gradient(z_j.astype(np.float64), axis=0)), np.abs(np.gradient(z_j, axis=1)))
+    cj = np.asarray(c_j, np.float64)
+    dc = np.maximum(np.abs(np.gradient(cj, axis=0)), np.abs(np.gradient(cj, axis=1))).max(axis=-1)
+    tol = tol_m + dz[iv, iu]
+    seen = z_j[iv, iu]
+    # something nearer than the static point where frame j looks: occluded there, which a static world allows
+    telling &= ~(seen < zj - tol)
+    # where frame j shows the same at both places (a uniform surface), the two hypotheses predict alike
+    same_depth = np.abs(seen - z_j) < tol
+    same_colour = np.abs(cj[iv, iu] - cj).max(axis=-1) < tol_rgb + dc[iv, iu]
+    telling &= ~(same_depth & same_colour)
+    depth_ok = np.abs(seen - zj) < tol
+    colour_ok = np.abs(cj[iv, iu] - np.asarray(c_i, np.float64)).max(axis=-1) < tol_rgb + dc[iv, iu]
+    return telling, telling & ~(depth_ok & colour_ok)
+
+
+def _contradicting_static_world(
+    i: int,
+    lo: int,
+    hi: int,
+    depth: np.ndarray,
+    rgb: np.ndarray,
+    stable: np.ndarray,
+    grip: np.ndarray,
+    poses: np.ndarray,
+    k: np.ndarray,
+    tol_m: float,
+    tol_rgb: float,
+    min_shift_px: float,
+    min_held_votes: float,
+    min_telling_px: int,
+    edge_m: float,
+    edge_rgb: float,
+) -> np.ndarray:
+    """Frame ``i``'s stable regions whose telling pixels contradict a static world (vs frames ``lo``, ``hi - 1``).
+
+    Regions are split at depth / colour edges: a held object and the table it was lifted from may both be
+    stable and must be judged apart. They need not touch the gripper (the evidence is direct: a lifted
+    drawer's far wall is held too). The stable edge pixels around a held region are added back to it.
+    """
+    regions = stable & ~_edges(depth[i], rgb[i], edge_m, edge_rgb)
+    n, labels = cv2.connectedComponents(regions.astype(np.uint8), connectivity=8)
+    telling = np.zeros(labels.shape, int)
+    votes = np.zeros(labels.shape, int)
+    for j in {lo, hi - 1} - {i}:
+        j_from_i = np.linalg.inv(np.asarray(poses[j], np.float64)) @ np.asarray(poses[i], np.float64)
+        tell, vote = _static_world_votes(depth[i], rgb[i], depth[j], rgb[j], j_from_i, k, tol_m, tol_rgb, min_shift_px)
+        telling += tell & ~grip
+        votes += vote & ~grip
+    n_tell = np.bincount(labels.ravel(), telling.ravel(), minlength=n)
+    n_vote = np.bincount(labels.ravel(), votes.ravel(), minlength=n)
+    keep = (n_tell >= min_telling_px) & (n_vote >= min_held_votes * n_tell)
+    keep[0] = False  # not a region: the unstable pixels and the edges
+    held = keep[labels]
+    return held | (cv2.dilate(held.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & stable)
 
 
 def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
@@ -181,6 +302,12 @@ def held_object_masks(
     camera_poses: np.ndarray | None = None,
     min_travel_m: float = HELD_MASK_PARAMS["min_travel_m"],
     min_travel_deg: float = HELD_MASK_PARAMS["min_travel_deg"],
+    intrinsics: np.ndarray | None = None,
+    min_shift_px: float = HELD_MASK_PARAMS["min_shift_px"],
+    min_held_votes: float = HELD_MASK_PARAMS["min_held_votes"],
+    edge_m: float = HELD_MASK_PARAMS["edge_m"],
+    edge_rgb: float = HELD_MASK_PARAMS["edge_rgb"],
+    min_telling_px: int = int(HELD_MASK_PARAMS["min_telling_px"]),
 ) -> np.ndarray:
     """``bool (T, H, W)``: pixels of whatever the gripper holds, on the contact-rich frames of one episode.
 
@@ -199,7 +326,11 @@ def held_object_masks(
     ``camera_poses`` (``(T, 4, 4)``, the camera's pose from forward kinematics, as augment has them) the
     evidence is the camera's own travel over the window instead (``min_travel_m`` or ``min_travel_deg``):
     the view test fails where a pushed object fills the view, so that hardly any of it changes although the
-    arms move (push_block).
+    arms move (push_block). With ``intrinsics`` (3x3 K at the images' size) as well, a stable region is held
+    only where it contradicts a static world (:func:`_contradicting_static_world`), what augment does: a
+    slowly slid-over table looks the same in every frame but is where a static world puts it (contact-rich
+    mask IoU vs the truth, mount masks / + held, stability only / + static test: push_box 0.61 / 0.30 / 0.76,
+    push_block 0.09 / 0.59 / 0.85, lift_drawer 0.14 / 0.62 / 0.73, never below the mount masks alone).
 
     ``depth`` ``(T, H, W)`` metres, ``rgb`` ``(T, H, W, 3)`` uint8, ``contact`` ``(T,)`` the frames' contact-rich
     flags (those that get the shared perturbation), ``gripper`` ``(T, H, W)`` the gripper masks.
@@ -207,6 +338,7 @@ def held_object_masks(
     depth = np.asarray(depth, np.float32).reshape(np.shape(gripper))
     out = np.zeros(np.shape(gripper), bool)
     grow = np.ones((5, 5), np.uint8)
+    static_test = intrinsics is not None and camera_poses is not None
     for start, stop in _runs(contact):
         if stop - start < min_frames:
             continue
@@ -226,9 +358,15 @@ def held_object_masks(
                     continue
             elif (~stable[~grip]).mean() < min_motion:  # the view barely changes: no evidence either way
                 continue
-            _, labels = cv2.connectedComponents(stable.astype(np.uint8), connectivity=8)
-            touching = np.unique(labels[grip & stable])
-            out[i] = np.isin(labels, touching[touching > 0])
+            if static_test:
+                out[i] = _contradicting_static_world(
+                    i, lo, hi, depth, rgb, stable, grip, camera_poses, intrinsics, tol_m, tol_rgb, min_shift_px,
+                    min_held_votes, min_telling_px, edge_m, edge_rgb,
+                )  # fmt: skip
+            else:  # stable regions touching the gripper
+                _, labels = cv2.connectedComponents(stable.astype(np.uint8), connectivity=8)
+                touching = np.unique(labels[grip & stable])
+                out[i] = np.isin(labels, touching[touching > 0])
     return out
 
 
