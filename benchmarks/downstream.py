@@ -78,6 +78,8 @@ def synthesizer_of(method: str) -> str | None:
 
 
 LEARNED = ("dcoda", "dmd")
+# the synthesizers that read gripper masks (held-object masks change their output)
+MASKED_SYNTHESIZERS = ("dcoda", "dmd", "warp")
 # The model a fine-tune starts from (and what augment uses when fine_tune_steps is 0).
 MODEL_INIT = {"dcoda": "bundled", "dmd": "bundled:dmd"}
 # ACT chunk size per task, as in the paper's appendix: 15 for Lift Tray / Push Box, 60 for Dual Push Buttons /
@@ -122,6 +124,8 @@ class BenchConfig:
     # Evaluation renders no front camera (0): the policies read only the wrists, and the front view cost ~40%
     # of an evaluation step (lerobot-eval's videos then show both wrist views). Outcomes do not depend on it.
     eval_front_size: int = 0
+    # augment's held-object masks (its default since 2026-12-16); a config measured before keeps them off
+    held_object_masks: bool = True
     reduced_vs_paper: list[str] = dataclasses.field(default_factory=list)
 
 
@@ -155,6 +159,8 @@ _CPU = BenchConfig(
     fine_tune_steps=300,
     fine_tune_autoencoder_steps=0,
     augment_workers=1,
+    # its cells were measured before held-object masks were augment's default: kept off (not a reduction)
+    held_object_masks=False,
     reduced_vs_paper=[
         "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
         "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
@@ -192,6 +198,7 @@ CONFIGS = {
         save_freq=5000,
         fine_tune_steps=2000,
         augment_workers=8,
+        held_object_masks=True,
         reduced_vs_paper=[
             "20k ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
             "synthesis model: bundled, fine-tuned 2000 denoiser steps per task (paper: trained per task)",
@@ -365,10 +372,13 @@ class Task:
             params["augment_flags"] = list(extra)
         if model is not None:
             params["model_fingerprint"] = model_fingerprint(model)
+        held = ["--held-object-masks" if c.held_object_masks else "--no-held-object-masks"]
+        if c.held_object_masks and synthesizer in MASKED_SYNTHESIZERS:  # absent: the sets built before
+            params["held_object_masks"] = True
 
         def build(tmp: Path) -> None:
             common = ["--repo-id", self.repo_id, "--root", str(demos), "--synthesizer", synthesizer]
-            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *extra]
+            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *held, *extra]
             if model is not None:
                 common += ["--model", model]
             out = ["--output-repo-id", f"{self.repo_id}_{method}", "--output-root", str(tmp), "--overwrite"]
@@ -500,6 +510,11 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "fine_tune_steps": cfg.fine_tune_steps if synthesizer_of(method) in LEARNED else None,
         "k": cfg.k if synthesizer_of(method) is not None else None,
         **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
+        **(
+            {"held_object_masks": True}
+            if cfg.held_object_masks and synthesizer_of(method) in MASKED_SYNTHESIZERS
+            else {}
+        ),
     }
 
 

@@ -24,9 +24,11 @@ fixed, simulator masks), ``warp_forward`` (same, colour splatting instead of bac
 rig), ``warp_rendermask`` (static scene, the gripper model's rendered masks: ``augment --gripper-masks
 render``; no grasped object in them), ``warp_heldmask`` / ``warp_mountheld`` (rendered / fixed-mount masks
 plus the held object on contact-rich frames, ``synthesis.masks.held_object_masks``: ``augment
---held-object-masks``), ``dcoda`` / ``dmd`` (the learned models, ``--dcoda-model`` / ``--dmd-model``,
-default the bundled ones; they get what ``augment`` gives them by default: RGB-D frames and the fixed-mount
-gripper masks). ``contact_mask_iou``: on contact-rich rows, each mask kind against what truly stays put
+--held-object-masks``, with the static-world test unless ``--held-guard``), ``dcoda`` / ``dmd`` (the
+learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones, on RGB-D frames with the
+fixed-mount gripper masks: what ``augment`` gave them by default when ``benchmarks/results/nvs_quality.json``
+was measured), ``dcoda_held`` (the same plus held-object masks: ``augment``'s default since 2026-12-16).
+``contact_mask_iou``: on contact-rich rows, each mask kind against what truly stays put
 in the view (the gripper and the held object, from the simulator's segmentation).
 ``autoencoder_psnr``: the wrist autoencoder's reconstruction of the held-out source frames (the latent
 space's ceiling).

@@ -99,10 +99,11 @@ class AugmentConfig:
     # or "none" (see lerobot_dcoda/synthesis/masks.py: gripper_masks_for).
     gripper_masks: str = "auto"
     # With wrist depth: add, on contact-rich frames, the pixels of what the grippers hold (stable in depth and
-    # colour over the frames around, touching the gripper): under the shared perturbation it moves with the
-    # cameras, so it must stay put in the image like the gripper (lerobot_dcoda/synthesis/masks.py). Off by
-    # default until measured with the learned models on every task (benchmarks/nvs_quality.py: warp_mountheld).
-    held_object_masks: bool = False
+    # colour over the frames around, and contradicting a static world as the cameras move): under the shared
+    # perturbation it moves with the cameras, so it must stay put in the image like the gripper
+    # (lerobot_dcoda/synthesis/masks.py). On by default: dcoda with them >= dcoda without on all 7 simulated
+    # tasks, +2.95 dB on push_block (benchmarks/results/nvs_quality_held.json). --no-held-object-masks: off.
+    held_object_masks: bool = True
     # Source episodes to augment (default: all); all originals are always written unless augmented_only.
     episodes: list[int] | None = None
     augmented_only: bool = False

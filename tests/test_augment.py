@@ -177,14 +177,16 @@ def test_nan_and_out_of_limit_frames_are_kept_original_and_counted(lift_ball_dat
 
 
 def test_held_object_masks_change_only_contact_rich_twins(lift_ball_dataset, augmented, tmp_path):
-    """--held-object-masks keeps what both grippers hold fixed on contact-rich frames (the ball under the
-    shared perturbation); contactless frames get the same perturbation and the same images as without."""
+    """Held-object masks (the default) keep what both grippers hold fixed on contact-rich frames (the ball
+    under the shared perturbation); contactless frames get the same perturbation and the same images as
+    with ``--no-held-object-masks``."""
     cfg, result, _ = augmented
-    out = tmp_path / "held"
+    assert cfg.held_object_masks
+    out = tmp_path / "without_held"
     args = ["augment", "--repo-id", lift_ball_dataset.repo_id, "--root", lift_ball_dataset.root]
     args += ["--output-root", str(out), "--synthesizer", "warp", "--episodes", "[0]", "--augmented-only"]
-    assert main([*args, "--held-object-masks"]) == 0
-    held = LeRobotDataset("x", root=out, video_backend="pyav")
+    assert main([*args, "--no-held-object-masks"]) == 0
+    held = LeRobotDataset("x", root=out, video_backend="pyav")  # without: compared with the default below
     base = LeRobotDataset("y", root=result.root, video_backend="pyav")
     prov = json.loads((Path(result.root) / "meta" / "dcoda.json").read_text())
     twin = next(e for e in prov["episodes"] if e.get("augmented") and e["source_episode"] == 0)

@@ -143,3 +143,20 @@ def test_training_summary_reads_the_last_logged_step(tmp_path):
     assert ds.training_summary(log) == {"final_train_loss": 3.726, "epochs": 9.52}
     log.write_text("no step logged yet\n")
     assert ds.training_summary(log) == {}
+
+
+def test_held_object_masks_setting_reaches_only_mask_reading_cells():
+    """Held-object masks change what dcoda / dmd / warp synthesize, so a config with them has other cells
+    for those methods; the CPU config, measured before they were augment's default, keeps them off and its
+    cells' settings (and so its finished cells in the ledger) stay what they were."""
+    ds = _load()
+    cpu = ds.CONFIGS["cpu"]
+    assert not cpu.held_object_masks and ds.CONFIGS["gpu"].held_object_masks
+    held = ds.dataclasses.replace(cpu, held_object_masks=True)
+    for method in ("dcoda", "dmd", "warp"):
+        assert "held_object_masks" not in ds.cell_settings(cpu, "coordinated_lift_ball", method, 0)
+        assert ds.cell_settings(held, "coordinated_lift_ball", method, 0)["held_object_masks"] is True
+    for method in ("none", "identity", "oracle", "more_data"):
+        assert ds.cell_settings(held, "coordinated_lift_ball", method, 0) == ds.cell_settings(
+            cpu, "coordinated_lift_ball", method, 0
+        )

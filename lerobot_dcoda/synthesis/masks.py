@@ -329,8 +329,9 @@ def held_object_masks(
     arms move (push_block). With ``intrinsics`` (3x3 K at the images' size) as well, a stable region is held
     only where it contradicts a static world (:func:`_contradicting_static_world`), what augment does: a
     slowly slid-over table looks the same in every frame but is where a static world puts it (contact-rich
-    mask IoU vs the truth, mount masks / + held, stability only / + static test: push_box 0.61 / 0.30 / 0.76,
-    push_block 0.09 / 0.59 / 0.85, lift_drawer 0.14 / 0.62 / 0.73, never below the mount masks alone).
+    mask IoU vs the truth on augmented rows, mount masks / + held by stability and camera travel / + the
+    static test: push_box 0.61 / 0.30 / 0.96, push_block 0.08 / 0.59 / 0.88, lift_drawer 0.14 / 0.68 / 0.93;
+    never below the mount masks alone on the 7 tasks, benchmarks/results/nvs_quality_held.json).
 
     ``depth`` ``(T, H, W)`` metres, ``rgb`` ``(T, H, W, 3)`` uint8, ``contact`` ``(T,)`` the frames' contact-rich
     flags (those that get the shared perturbation), ``gripper`` ``(T, H, W)`` the gripper masks.
