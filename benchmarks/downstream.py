@@ -126,6 +126,9 @@ class BenchConfig:
     eval_front_size: int = 0
     # augment's held-object masks (its default since 2026-12-16); a config measured before keeps them off
     held_object_masks: bool = True
+    # augment --gripper-masks: "auto" (hybrid on this rig since 2026-12-16); a config measured before keeps
+    # "mount", what auto was then
+    gripper_masks: str = "auto"
     reduced_vs_paper: list[str] = dataclasses.field(default_factory=list)
 
 
@@ -159,8 +162,10 @@ _CPU = BenchConfig(
     fine_tune_steps=300,
     fine_tune_autoencoder_steps=0,
     augment_workers=1,
-    # its cells were measured before held-object masks were augment's default: kept off (not a reduction)
+    # its cells were measured before held-object masks and hybrid gripper masks were augment's defaults:
+    # kept as they were (not a reduction)
     held_object_masks=False,
+    gripper_masks="mount",
     reduced_vs_paper=[
         "10 training demos per task (paper 100); more_data adds 10 (paper 100)",
         "ACT dim_model 256, dim_feedforward 1024, 1 decoder layer (paper 512 / 3200 / 7), batch 8 (paper 16)",
@@ -199,6 +204,7 @@ CONFIGS = {
         fine_tune_steps=2000,
         augment_workers=8,
         held_object_masks=True,
+        gripper_masks="auto",
         reduced_vs_paper=[
             "20k ACT steps, last checkpoint evaluated (paper: up to 260k, best checkpoint on validation)",
             "synthesis model: bundled, fine-tuned 2000 denoiser steps per task (paper: trained per task)",
@@ -373,8 +379,8 @@ class Task:
         if model is not None:
             params["model_fingerprint"] = model_fingerprint(model)
         held = ["--held-object-masks" if c.held_object_masks else "--no-held-object-masks"]
-        if c.held_object_masks and synthesizer in MASKED_SYNTHESIZERS:  # absent: the sets built before
-            params["held_object_masks"] = True
+        held += ["--gripper-masks", c.gripper_masks]
+        params.update(mask_settings(c, synthesizer))
 
         def build(tmp: Path) -> None:
             common = ["--repo-id", self.repo_id, "--root", str(demos), "--synthesizer", synthesizer]
@@ -510,12 +516,20 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "fine_tune_steps": cfg.fine_tune_steps if synthesizer_of(method) in LEARNED else None,
         "k": cfg.k if synthesizer_of(method) is not None else None,
         **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
-        **(
-            {"held_object_masks": True}
-            if cfg.held_object_masks and synthesizer_of(method) in MASKED_SYNTHESIZERS
-            else {}
-        ),
+        **mask_settings(cfg, synthesizer_of(method)),
     }
+
+
+def mask_settings(cfg: BenchConfig, synthesizer: str | None) -> dict:
+    """The mask settings that change what ``synthesizer`` makes, where they differ from what the first cells
+    were measured under (no held-object masks, fixed-mount gripper masks): absent, a finished cell's settings
+    and its augmented set's parameters stay what they were, so the ledger keeps it."""
+    if synthesizer not in MASKED_SYNTHESIZERS:
+        return {}
+    out: dict = {"held_object_masks": True} if cfg.held_object_masks else {}
+    if cfg.gripper_masks != "mount":
+        out["gripper_masks"] = cfg.gripper_masks
+    return out
 
 
 def cell_dir(work: Path, task: str, method: str, seed: int) -> Path:

@@ -27,9 +27,12 @@ plus the held object on contact-rich frames, ``synthesis.masks.held_object_masks
 --held-object-masks``, with the static-world test unless ``--held-guard``), ``dcoda`` / ``dmd`` (the
 learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones, on RGB-D frames with the
 fixed-mount gripper masks: what ``augment`` gave them by default when ``benchmarks/results/nvs_quality.json``
-was measured), ``dcoda_held`` (the same plus held-object masks: ``augment``'s default since 2026-12-16).
+was measured), ``dcoda_held`` (the same plus held-object masks), ``dcoda_hybrid`` (hybrid gripper masks plus
+held-object masks: ``augment``'s default on this rig since 2026-12-16).
 ``contact_mask_iou``: on contact-rich rows, each mask kind against what truly stays put
-in the view (the gripper and the held object, from the simulator's segmentation).
+in the view (the gripper and the held object, from the simulator's segmentation); ``mask_iou``: the same
+on every row. ``warp_hybridmask`` / ``dcoda_hybrid``: the rendered gripper on contactless rows, plus the
+fixed-mount estimate and the held object on contact-rich ones.
 ``autoencoder_psnr``: the wrist autoencoder's reconstruction of the held-out source frames (the latent
 space's ceiling).
 
@@ -65,12 +68,13 @@ VARIANTS = {
     # + the held object on contact-rich frames (pixels stable in depth and colour over the contact run)
     "warp_heldmask": ("warp", {}),  # rendered gripper + held object
     "warp_mountheld": ("warp", {}),  # fixed-mount estimate + held object (a real dataset of another rig)
+    "warp_hybridmask": ("warp", {}),  # rendered gripper; + fixed-mount estimate + held object on contact rows
 }
 # The learned models see what `augment` gives them: RGB-D frames and its gripper masks (auto: fixed mount).
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
 MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_full", "dcoda_1step", *LEARNED}
 RENDER_MASK_VARIANTS = {"warp_rendermask"}
-HELD_MASK_VARIANTS = {"warp_heldmask": "render", "warp_mountheld": "mount"}
+HELD_MASK_VARIANTS = {"warp_heldmask": "render", "warp_mountheld": "mount", "warp_hybridmask": "hybrid"}
 EVALS: dict[str, int] = {}
 
 
@@ -128,7 +132,9 @@ def evaluate_task(
     mount_iou: list[float] = []
     render_iou: list[float] = []
     # on contact-rich rows, against the truth that moves with the cameras (gripper + held object)
-    contact_iou: dict[str, list[float]] = {"render": [], "mount": [], "render+held": [], "mount+held": []}
+    kinds = ("render", "mount", "render+held", "mount+held", "hybrid")
+    contact_iou: dict[str, list[float]] = {k: [] for k in kinds}
+    all_rows_iou: dict[str, list[float]] = {k: [] for k in kinds}  # every row, vs the same truth
     rendered = gripper_masks_for(prof, size, [], True, "render")
     ae_psnr: list[float] = []
     ceiling: list[float] = []
@@ -168,7 +174,8 @@ def evaluate_task(
             mount_rows = {a: mount[a][rows] for a in arms}
             render_rows = {a: rendered.for_frames(a, opening[a][rows], len(rows), depth=depth[a]) for a in arms}
             rgb_all = {a: ep.left_rgb if a == "left" else ep.right_rgb for a in arms}
-            held_rows = {}
+            in_contact = rel.contact[rows][:, None, None]
+            held_rows: dict[str, dict[str, np.ndarray]] = {}
             for kind, base in (("render", None), ("mount", mount)):
                 held_rows[kind] = {}
                 for a in arms:
@@ -186,6 +193,10 @@ def evaluate_task(
                         intrinsics=held_k[a] if held_guard == "static" else None,
                     )
                     held_rows[kind][a] = grip_all[rows] | held[rows]
+            # the rendered gripper alone on contactless rows (exact there, where the fixed-mount estimate
+            # may take a steadily seen table for gripper); on contact-rich rows also what stays put while
+            # held: the fixed-mount estimate and the held object
+            held_rows["hybrid"] = {a: render_rows[a] | (held_rows["mount"][a] & in_contact) for a in arms}
             if rname == ranges[0] and "dcoda" in synths:  # the latent space's own ceiling (issue: >= 30 dB)
                 import torch
 
@@ -201,10 +212,12 @@ def evaluate_task(
                     ("mount", mount_rows),
                     ("render+held", held_rows["render"]),
                     ("mount+held", held_rows["mount"]),
+                    ("hybrid", held_rows["hybrid"]),
                 ):
                     contact_iou[kind] += [
                         mask_iou(m[a][i], fixed[a][i]) for a in arms for i in np.flatnonzero(rel.contact[rows])
                     ]
+                    all_rows_iou[kind] += [mask_iou(m[a][i], fixed[a][i]) for a in arms for i in range(len(rows))]
                 clean = oracle(
                     SynthesisBatch(
                         images,
@@ -271,6 +284,7 @@ def evaluate_task(
     out["mount_mask_iou_vs_segmentation"] = round(float(np.median(mount_iou)), 4) if mount_iou else None
     out["render_mask_iou_vs_segmentation"] = round(float(np.median(render_iou)), 4) if render_iou else None
     out["contact_mask_iou_vs_truth"] = {k: round(float(np.median(v)), 4) if v else None for k, v in contact_iou.items()}
+    out["mask_iou_vs_truth"] = {k: round(float(np.median(v)), 4) if v else None for k, v in all_rows_iou.items()}
     env.close()
     return out
 
@@ -322,6 +336,9 @@ def main() -> None:
         # with the held object in its masks (augment --held-object-masks)
         VARIANTS["dcoda_held"] = ("dcoda", {"model": args.dcoda_model})
         HELD_MASK_VARIANTS["dcoda_held"] = "mount"
+        # with the hybrid masks (warp_hybridmask's)
+        VARIANTS["dcoda_hybrid"] = ("dcoda", {"model": args.dcoda_model})
+        HELD_MASK_VARIANTS["dcoda_hybrid"] = "hybrid"
 
     if args.variants:
         keep = args.variants.split(",")
@@ -365,7 +382,8 @@ def print_task(t: str, res: dict, variants: list[str]) -> None:
         f"\n{t}: {res['episodes']} held-out episodes; pairs per range {pairs}; ceiling (dataset frame vs "
         f"clean render) {res['ceiling_psnr_dataset_vs_clean_render']} dB; fixed-mount gripper mask IoU "
         f"{res['mount_mask_iou_vs_segmentation']}, rendered {res['render_mask_iou_vs_segmentation']}; "
-        f"contact-rich rows vs gripper + held object {res['contact_mask_iou_vs_truth']}"
+        f"contact-rich rows vs gripper + held object {res['contact_mask_iou_vs_truth']}; all rows "
+        f"{res['mask_iou_vs_truth']}"
     )
     print(table(rows, ["range", "variant", "PSNR", "SSIM", "PSNR changed", "PSNR scene", "depth err mm", "ms/pair"]))
 
@@ -402,6 +420,7 @@ def summary(per_task: dict[str, dict], args: argparse.Namespace) -> dict:
         },
         # contact-rich rows: masks vs what truly moves with the cameras (gripper + held object)
         "contact_mask_iou": {t: per_task[t]["contact_mask_iou_vs_truth"] for t in per_task},
+        "mask_iou": {t: per_task[t]["mask_iou_vs_truth"] for t in per_task},  # all rows, vs the same truth
         "per_task": per_task,
         "config": {
             "episodes": args.episodes,

@@ -93,10 +93,11 @@ class AugmentConfig:
     rotation_bound: str = "code"
     # Contact decomposition method (`hybrid` = proprioceptive OR depth boundary; see lerobot_dcoda/contacts).
     contact_method: str = "hybrid"
-    # Gripper masks (the pixels a camera perturbation never moves): "auto" estimates them from the fixed wrist
-    # mount when the dataset has wrist depth (this also keeps a held object fixed), else renders the rig's
-    # gripper model per finger opening when the rig is the simulator's, else none; or force "render", "mount"
-    # or "none" (see lerobot_dcoda/synthesis/masks.py: gripper_masks_for).
+    # Gripper masks (the pixels a camera perturbation never moves): "auto", with wrist depth, is "hybrid" on
+    # the simulator's rig (the rendered gripper; on contact-rich frames also the fixed-mount estimate, which
+    # keeps a held object fixed) and the fixed-mount estimate on any other rig; without depth it renders the
+    # rig's gripper model per finger opening when the rig is the simulator's, else none. Or force "render",
+    # "mount", "hybrid" or "none" (see lerobot_dcoda/synthesis/masks.py: gripper_masks_for).
     gripper_masks: str = "auto"
     # With wrist depth: add, on contact-rich frames, the pixels of what the grippers hold (stable in depth and
     # colour over the frames around, and contradicting a static world as the cameras move): under the shared
@@ -168,7 +169,8 @@ class TrainModelConfig:
     # Use this model directory's autoencoder as is (frozen) instead of training one.
     autoencoder: str | None = None
     robot_profile: str | None = None
-    # Gripper masks of the training pairs' warp, as in augment: auto | render | mount | none.
+    # Gripper masks of the training pairs' warp: auto (the fixed-mount estimate with depth, else the render on
+    # the simulator's rig) | render | mount | none. Not hybrid: training pairs carry no contact.
     gripper_masks: str = "auto"
     # Episodes held out per dataset for the validation PSNR / sample grids.
     holdout_episodes: int = 1

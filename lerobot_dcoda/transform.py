@@ -199,7 +199,9 @@ class DCodaTransform:
             from .synthesis.masks import gripper_masks_for
 
             h = int(source.features[source.layout.left_wrist_key]["shape"][0])
-            mount_masks = gripper_masks_for(profile, h, calib, source.layout.has_depth, c.gripper_masks)
+            mount_masks = gripper_masks_for(
+                profile, h, calib, source.layout.has_depth, c.gripper_masks, contact_aware=True
+            )
         state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_invalid": 0}
 
         def augment_episode(ep):
@@ -263,7 +265,7 @@ class DCodaTransform:
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
-        from .synthesis.masks import held_object_masks
+        from .synthesis.masks import ContactAwareMasks, held_object_masks
 
         layout = source.layout
         n = len(ep)
@@ -305,13 +307,17 @@ class DCodaTransform:
                     a = arm.name
                     opening = None if arm.gripper_state_index is None else state[frames_of, arm.gripper_state_index]
                     dep = None if depth is None else depth[a][frames_of]
-                    grip = mount_masks.for_frames(a, opening, len(frames_of), depth=dep)
+                    if isinstance(mount_masks, ContactAwareMasks):
+                        grip = mount_masks.for_frames(a, opening, len(frames_of), dep, rel.contact[frames_of])
+                        fixed_mount = mount_masks.mount.for_frames(a, opening, len(frames_of))
+                    else:
+                        grip = fixed_mount = mount_masks.for_frames(a, opening, len(frames_of), depth=dep)
                     if held:
                         grip = grip | held_object_masks(
                             depth[a],
                             rgb[a],
                             rel.contact,
-                            grip,
+                            fixed_mount,
                             camera_poses=rel.source_camera_pose[a],
                             intrinsics=_intrinsics_matrix(intr[a], rgb[a].shape[2], rgb[a].shape[1]),
                         )

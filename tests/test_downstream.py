@@ -160,3 +160,20 @@ def test_held_object_masks_setting_reaches_only_mask_reading_cells():
         assert ds.cell_settings(held, "coordinated_lift_ball", method, 0) == ds.cell_settings(
             cpu, "coordinated_lift_ball", method, 0
         )
+
+
+def test_gripper_mask_setting_reaches_only_mask_reading_cells():
+    """The CPU config's cells were measured when augment's auto gripper masks were the fixed-mount estimate:
+    it passes --gripper-masks mount and its settings carry no key for it (so the ledger keeps its cells); a
+    config on augment's newer default (auto = hybrid on this rig) gets other dcoda / dmd / warp cells."""
+    ds = _load()
+    cpu = ds.CONFIGS["cpu"]
+    assert cpu.gripper_masks == "mount" and ds.CONFIGS["gpu"].gripper_masks == "auto"
+    auto = ds.dataclasses.replace(cpu, gripper_masks="auto")
+    for method in ("dcoda", "dmd", "warp"):
+        assert "gripper_masks" not in ds.cell_settings(cpu, "coordinated_lift_ball", method, 0)
+        assert ds.cell_settings(auto, "coordinated_lift_ball", method, 0)["gripper_masks"] == "auto"
+    for method in ("none", "identity", "oracle", "more_data"):
+        assert ds.cell_settings(auto, "coordinated_lift_ball", method, 0) == ds.cell_settings(
+            cpu, "coordinated_lift_ball", method, 0
+        )

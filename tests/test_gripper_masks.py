@@ -77,6 +77,42 @@ def test_mask_modes_refuse_what_cannot_work() -> None:
     assert gripper_masks_for(aloha, 128, [], True, "none") is None
 
 
+def test_hybrid_masks_render_the_gripper_and_add_the_fixed_mount_on_contact_frames() -> None:
+    """augment's default on the simulator's rig with depth: the exact render on contactless frames, where the
+    fixed-mount estimate may take a steadily seen table for gripper; plus the estimate on contact-rich frames,
+    where what stays put is what moves with the cameras. train-model (no contact per pair) gets the estimate."""
+    from lerobot_dcoda.contacts.base import ContactInputs
+    from lerobot_dcoda.synthesis.masks import ContactAwareMasks
+
+    prof = load_profile("dcoda_bimanual_ur5e")
+    rng = np.random.default_rng(0)
+    t, size = 12, 128
+    depth = rng.uniform(0.4, 1.0, size=(t, size, size)).astype(np.float32)  # a scene that changes every frame
+    depth[:, :24, :24] = 0.1  # stays put in the corner (a held object, or a table the estimate takes)
+    state = np.zeros((t, 14))  # fingers open throughout
+    calib = [ContactInputs(state=state, action=state.copy(), depth={"left": depth, "right": depth.copy()})]
+    masks = gripper_masks_for(prof, size, calib, True, "auto", contact_aware=True)
+    assert isinstance(masks, ContactAwareMasks)
+    fixed = gripper_masks_for(prof, size, calib, True, "auto")  # train-model
+    assert isinstance(fixed, GripperMasks) and fixed.source == "depth" and fixed.masks["left"][0][:24, :24].all()
+    contact = np.array([False, True, False, True])
+    got = masks.for_frames("left", np.zeros(4), 4, contact=contact)
+    render = masks.render.for_frames("left", np.zeros(4), 4)
+    assert render[0].any() and not render[0][:24, :24].any(), "the rendered gripper should not reach that corner"
+    assert (got[~contact] == render[~contact]).all()  # contactless: the render alone
+    assert (got[contact] == (render[contact] | fixed.masks["left"][0])).all()  # contact: + the estimate
+    assert (masks.for_frames("left", np.zeros(4), 4) == render).all()  # contact unknown: none
+    with pytest.raises(ValueError, match="only augment has"):
+        gripper_masks_for(prof, size, calib, True, "hybrid")
+    with pytest.raises(ValueError, match="has none"):
+        gripper_masks_for(prof, size, calib, False, "hybrid", contact_aware=True)
+    aloha = load_profile("aloha_viperx_gym_sim")
+    with pytest.raises(ValueError, match="not the simulator's rig"):
+        gripper_masks_for(aloha, size, calib, True, "hybrid", contact_aware=True)
+    # another rig with depth: the estimate, contact-aware or not
+    assert isinstance(gripper_masks_for(aloha, size, calib, True, "auto", contact_aware=True), GripperMasks)
+
+
 def test_augment_refuses_an_unknown_mask_mode() -> None:
     from lerobot_dcoda.configs import AugmentConfig
     from lerobot_dcoda.transform import DCodaTransform

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -442,40 +443,45 @@ def sim_rig_env(profile: Any, image_size: int, task: str | None = None) -> Any |
     return gym_dcoda.make_env(task, wrist_size=image_size, front_size=32, render_images=False)
 
 
-GRIPPER_MASK_MODES = ("auto", "render", "mount", "none")
+GRIPPER_MASK_MODES = ("auto", "render", "mount", "hybrid", "none")
 # Rendered masks per (profile, image size): one render sweep per process (train-model reads many datasets).
 _RENDERED: dict[tuple[str, int], GripperMasks | None] = {}
 
 
-def gripper_masks_for(
-    profile: Any, image_size: int, calib: Sequence[Any], has_depth: bool, mode: str = "auto"
-) -> GripperMasks | None:
-    """The gripper masks a dataset's synthesis uses (``augment --gripper-masks``, ``train-model``).
+@dataclass
+class ContactAwareMasks:
+    """The rendered gripper on contactless frames; on contact-rich ones also what the fixed mount holds still.
 
-    ``auto``: with wrist depth, estimated from the fixed wrist mount (``calib``: the calibration episodes'
-    ``ContactInputs``); without, rendered from the gripper model when the dataset's rig is the simulator's
-    (:func:`sim_rig_env`); else none (the synthesizers then treat gripper pixels as scenery).
-
-    Why the estimate before the exact render when both are possible: under a contact-rich (shared)
-    perturbation a grasped object moves with both cameras and must stay put in the image too. The
-    fixed-mount estimate includes it (it stays put while held); the render is the gripper alone, so the
-    object gets warped as scenery. Measured (benchmarks/results/nvs_quality.json, warp, 7 tasks): mount
-    25.3 dB mean, render 24.7 (render better on push_block, +1.0, where the estimate takes the table for
-    gripper; 2-3 dB worse on lift_tray and rope, where a held object fills the view).
+    Why: the render is exact for the gripper (median IoU 0.97-1.0 vs the simulator's segmentation on every
+    task), where the fixed-mount estimate also takes scenery that stays put as the wrist moves, such as the
+    table under a pushing gripper (push_block: 0.34), which a perturbed camera must see move. Under a
+    shared contact-rich perturbation, though, whatever stays put while both arms hold something IS what
+    moves with both cameras (a tray filling the view: estimate 0.99, render 0.29 on lift_tray's contact-rich
+    frames). Measured, ``benchmarks/results/nvs_quality_hybrid.json``: see the README.
     """
-    from ..contacts.masks import estimate_masks
 
-    if mode not in GRIPPER_MASK_MODES:
-        raise ValueError(f"gripper masks must be one of {', '.join(GRIPPER_MASK_MODES)}, not {mode!r}")
-    if mode == "none":
-        return None
-    if mode == "mount" or (mode == "auto" and has_depth):
-        if not has_depth:
-            raise ValueError(
-                "--gripper-masks mount estimates the masks from stable wrist depth, but the dataset has none. "
-                "Use --gripper-masks none (or render, for the simulator's rig)."
-            )
-        return estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
+    render: GripperMasks
+    mount: GripperMasks
+    source: str = "hybrid"
+
+    def for_frames(
+        self,
+        arm: str,
+        opening: np.ndarray | None,
+        n: int,
+        depth: np.ndarray | None = None,
+        contact: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """``bool (T, H, W)``; ``contact`` (``(T,)`` bool, None = none) marks the contact-rich frames."""
+        out = self.render.for_frames(arm, opening, n, depth=depth)
+        if contact is not None and np.any(contact):
+            held = self.mount.for_frames(arm, opening, n) & np.asarray(contact, bool).reshape(n, 1, 1)
+            out = out | held
+        return out
+
+
+def _rendered(profile: Any, image_size: int) -> GripperMasks | None:
+    """The rig's rendered gripper masks, or None when ``profile`` is not the simulator's rig."""
     key = (json.dumps(profile.to_dict(), sort_keys=True), int(image_size))
     if key not in _RENDERED:
         env = sim_rig_env(profile, image_size)
@@ -485,9 +491,62 @@ def gripper_masks_for(
                 _RENDERED[key] = rendered_gripper_masks(env)
             finally:
                 env.close()
-    if _RENDERED[key] is None and mode == "render":
+    return _RENDERED[key]
+
+
+def gripper_masks_for(
+    profile: Any,
+    image_size: int,
+    calib: Sequence[Any],
+    has_depth: bool,
+    mode: str = "auto",
+    contact_aware: bool = False,
+) -> GripperMasks | ContactAwareMasks | None:
+    """The gripper masks a dataset's synthesis uses (``augment --gripper-masks``, ``train-model``).
+
+    ``contact_aware``: the caller knows each frame's contact (augment), so it can use
+    :class:`ContactAwareMasks`; train-model's pairs carry no contact and get a fixed mask per opening.
+
+    ``auto``: with wrist depth, ``hybrid`` (for a contact-aware caller on the simulator's rig) or else the
+    fixed-mount estimate (``calib``: the calibration episodes' ``ContactInputs``); without depth, the
+    rendered gripper model when the rig is the simulator's (:func:`sim_rig_env`); else none (the
+    synthesizers then treat gripper pixels as scenery).
+
+    Why the estimate before the exact render where only one fixed mask can be had: under a contact-rich
+    (shared) perturbation a grasped object moves with both cameras and must stay put in the image too. The
+    fixed-mount estimate includes it (it stays put while held); the render is the gripper alone, so the
+    object gets warped as scenery. Measured (benchmarks/results/nvs_quality.json, warp, 7 tasks): mount
+    25.3 dB mean, render 24.7 (render better on push_block, +1.0, where the estimate takes the table for
+    gripper; 2-3 dB worse on lift_tray and rope, where a held object fills the view). ``hybrid`` takes each
+    where it is right.
+    """
+    from ..contacts.masks import estimate_masks
+
+    if mode not in GRIPPER_MASK_MODES:
+        raise ValueError(f"gripper masks must be one of {', '.join(GRIPPER_MASK_MODES)}, not {mode!r}")
+    if mode == "none":
+        return None
+    if mode == "hybrid" and not contact_aware:
         raise ValueError(
-            f"--gripper-masks render needs a renderable gripper model, but robot profile {profile.name!r} is "
+            "--gripper-masks hybrid needs each frame's contact, which only augment has; train-model uses "
+            "auto (the fixed-mount estimate with depth), mount or render."
+        )
+    if mode in ("mount", "hybrid") and not has_depth:
+        raise ValueError(
+            f"--gripper-masks {mode} estimates masks from stable wrist depth, but the dataset has none. "
+            "Use --gripper-masks none (or render, for the simulator's rig)."
+        )
+    if mode == "mount" or (mode == "auto" and has_depth and not contact_aware):
+        return estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
+    rendered = _rendered(profile, image_size)
+    if mode == "auto" and has_depth:  # contact-aware: hybrid on the simulator's rig, else the estimate
+        mount = estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
+        return mount if rendered is None else ContactAwareMasks(rendered, mount)
+    if rendered is None and mode in ("render", "hybrid"):
+        raise ValueError(
+            f"--gripper-masks {mode} needs a renderable gripper model, but robot profile {profile.name!r} is "
             "not the simulator's rig (gym_dcoda). Use --gripper-masks mount (needs wrist depth) or none."
         )
-    return _RENDERED[key]
+    if mode == "hybrid":
+        return ContactAwareMasks(rendered, estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS))  # type: ignore[arg-type]
+    return rendered
