@@ -14,6 +14,8 @@ import shutil
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -145,35 +147,27 @@ def test_training_summary_reads_the_last_logged_step(tmp_path):
     assert ds.training_summary(log) == {}
 
 
-def test_held_object_masks_setting_reaches_only_mask_reading_cells():
-    """Held-object masks change what dcoda / dmd / warp synthesize, so a config with them has other cells
-    for those methods; the CPU config, measured before they were augment's default, keeps them off and its
-    cells' settings (and so its finished cells in the ledger) stay what they were."""
+@pytest.mark.parametrize(
+    ("field", "measured", "gpu", "other", "key_value"),
+    [
+        # held-object masks: the CPU config, measured before they were augment's default, keeps them off
+        ("held_object_masks", False, True, True, True),
+        # gripper masks: the CPU config's cells were measured when auto was the fixed-mount estimate
+        ("gripper_masks", "mount", "auto", "auto", "auto"),
+    ],
+)
+def test_mask_settings_reach_only_mask_reading_cells(field, measured, gpu, other, key_value):
+    """A mask setting changes what dcoda / dmd / warp synthesize, so a config with another value has other
+    cells for those methods; the CPU config keeps the value its cells were measured under, and their settings
+    carry no key for it (so its finished cells in the ledger stay what they were)."""
     ds = _load()
     cpu = ds.CONFIGS["cpu"]
-    assert not cpu.held_object_masks and ds.CONFIGS["gpu"].held_object_masks
-    held = ds.dataclasses.replace(cpu, held_object_masks=True)
+    assert getattr(cpu, field) == measured and getattr(ds.CONFIGS["gpu"], field) == gpu
+    changed = ds.dataclasses.replace(cpu, **{field: other})
     for method in ("dcoda", "dmd", "warp"):
-        assert "held_object_masks" not in ds.cell_settings(cpu, "coordinated_lift_ball", method, 0)
-        assert ds.cell_settings(held, "coordinated_lift_ball", method, 0)["held_object_masks"] is True
+        assert field not in ds.cell_settings(cpu, "coordinated_lift_ball", method, 0)
+        assert ds.cell_settings(changed, "coordinated_lift_ball", method, 0)[field] == key_value
     for method in ("none", "identity", "oracle", "more_data"):
-        assert ds.cell_settings(held, "coordinated_lift_ball", method, 0) == ds.cell_settings(
-            cpu, "coordinated_lift_ball", method, 0
-        )
-
-
-def test_gripper_mask_setting_reaches_only_mask_reading_cells():
-    """The CPU config's cells were measured when augment's auto gripper masks were the fixed-mount estimate:
-    it passes --gripper-masks mount and its settings carry no key for it (so the ledger keeps its cells); a
-    config on augment's newer default (auto = hybrid on this rig) gets other dcoda / dmd / warp cells."""
-    ds = _load()
-    cpu = ds.CONFIGS["cpu"]
-    assert cpu.gripper_masks == "mount" and ds.CONFIGS["gpu"].gripper_masks == "auto"
-    auto = ds.dataclasses.replace(cpu, gripper_masks="auto")
-    for method in ("dcoda", "dmd", "warp"):
-        assert "gripper_masks" not in ds.cell_settings(cpu, "coordinated_lift_ball", method, 0)
-        assert ds.cell_settings(auto, "coordinated_lift_ball", method, 0)["gripper_masks"] == "auto"
-    for method in ("none", "identity", "oracle", "more_data"):
-        assert ds.cell_settings(auto, "coordinated_lift_ball", method, 0) == ds.cell_settings(
+        assert ds.cell_settings(changed, "coordinated_lift_ball", method, 0) == ds.cell_settings(
             cpu, "coordinated_lift_ball", method, 0
         )
