@@ -378,13 +378,15 @@ class Task:
             params["augment_flags"] = list(extra)
         if model is not None:
             params["model_fingerprint"] = model_fingerprint(model)
-        held = ["--held-object-masks" if c.held_object_masks else "--no-held-object-masks"]
-        held += ["--gripper-masks", c.gripper_masks]
+        masks: list[str] = []  # identity / oracle read no masks: their commands do not pretend otherwise
+        if synthesizer in MASKED_SYNTHESIZERS:
+            masks = ["--held-object-masks" if c.held_object_masks else "--no-held-object-masks"]
+            masks += ["--gripper-masks", c.gripper_masks]
         params.update(mask_settings(c, synthesizer))
 
         def build(tmp: Path) -> None:
             common = ["--repo-id", self.repo_id, "--root", str(demos), "--synthesizer", synthesizer]
-            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *held, *extra]
+            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *masks, *extra]
             if model is not None:
                 common += ["--model", model]
             out = ["--output-repo-id", f"{self.repo_id}_{method}", "--output-root", str(tmp), "--overwrite"]

@@ -25,14 +25,15 @@ rig), ``warp_rendermask`` (static scene, the gripper model's rendered masks: ``a
 render``; no grasped object in them), ``warp_heldmask`` / ``warp_mountheld`` (rendered / fixed-mount masks
 plus the held object on contact-rich frames, ``synthesis.masks.held_object_masks``: ``augment
 --held-object-masks``, with the static-world test unless ``--held-guard``), ``dcoda`` / ``dmd`` (the
-learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones, on RGB-D frames with the
-fixed-mount gripper masks: what ``augment`` gave them by default when ``benchmarks/results/nvs_quality.json``
-was measured), ``dcoda_held`` (the same plus held-object masks), ``dcoda_hybrid`` (hybrid gripper masks plus
-held-object masks: ``augment``'s default on this rig since 2026-12-16).
+learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones, on RGB-D frames with hybrid
+gripper masks plus held-object masks: ``augment``'s default on this rig), ``dcoda_full`` / ``dcoda_1step``
+(``dcoda`` re-synthesising observed pixels too / with one DDIM step), ``dcoda_noheld`` (``dcoda`` with the
+fixed-mount masks alone: augment's default before 2026-12-16).
 ``contact_mask_iou``: on contact-rich rows, each mask kind against what truly stays put
 in the view (the gripper and the held object, from the simulator's segmentation); ``mask_iou``: the same
-on every row. ``warp_hybridmask`` / ``dcoda_hybrid``: the rendered gripper on contactless rows, plus the
-fixed-mount estimate and the held object on contact-rich ones.
+on every row. ``warp_hybridmask`` (and the learned variants): the rendered gripper on contactless rows, plus
+the fixed-mount estimate and the held object on contact-rich ones. Held-object masks depend on the episode,
+not on the perturbation range: they are found once per episode.
 ``autoencoder_psnr``: the wrist autoencoder's reconstruction of the held-out source frames (the latent
 space's ceiling).
 
@@ -70,11 +71,18 @@ VARIANTS = {
     "warp_mountheld": ("warp", {}),  # fixed-mount estimate + held object (a real dataset of another rig)
     "warp_hybridmask": ("warp", {}),  # rendered gripper; + fixed-mount estimate + held object on contact rows
 }
-# The learned models see what `augment` gives them: RGB-D frames and its gripper masks (auto: fixed mount).
+# The learned models see what `augment` gives them on this rig: RGB-D frames, the hybrid gripper masks and the
+# held-object masks (auto); their ablations change one thing each. `dcoda_noheld`: the fixed-mount masks alone
+# (augment's default until 2026-12-16, and what train-model's pairs use).
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
-MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_full", "dcoda_1step", *LEARNED}
+MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_noheld"}
 RENDER_MASK_VARIANTS = {"warp_rendermask"}
-HELD_MASK_VARIANTS = {"warp_heldmask": "render", "warp_mountheld": "mount", "warp_hybridmask": "hybrid"}
+HELD_MASK_VARIANTS = {
+    "warp_heldmask": "render",
+    "warp_mountheld": "mount",
+    "warp_hybridmask": "hybrid",
+    **{v: "hybrid" for v in (*LEARNED, "dcoda_full", "dcoda_1step")},
+}
 EVALS: dict[str, int] = {}
 
 
@@ -138,6 +146,8 @@ def evaluate_task(
     rendered = gripper_masks_for(prof, size, [], True, "render")
     ae_psnr: list[float] = []
     ceiling: list[float] = []
+    # episode -> mask kind -> arm -> bool (T, H, W): contact and source poses do not change with the range
+    held_all: dict[int, dict[str, dict[str, np.ndarray]]] = {}
     for rname in ranges:
         cfg = PerturbConfig(rotation_bound=RANGES[rname])
         scores: dict[str, list[tuple[float, ...]]] = {v: [] for v in VARIANTS}
@@ -175,24 +185,26 @@ def evaluate_task(
             render_rows = {a: rendered.for_frames(a, opening[a][rows], len(rows), depth=depth[a]) for a in arms}
             rgb_all = {a: ep.left_rgb if a == "left" else ep.right_rgb for a in arms}
             in_contact = rel.contact[rows][:, None, None]
-            held_rows: dict[str, dict[str, np.ndarray]] = {}
-            for kind, base in (("render", None), ("mount", mount)):
-                held_rows[kind] = {}
-                for a in arms:
-                    grip_all = (
-                        base[a]
-                        if base is not None
-                        else rendered.for_frames(a, opening[a], len(state), depth=depth_all[a])
-                    )
-                    held = held_object_masks(
-                        depth_all[a],
-                        rgb_all[a],
-                        rel.contact,
-                        grip_all,
-                        camera_poses=None if held_guard == "view" else rel.source_camera_pose[a],
-                        intrinsics=held_k[a] if held_guard == "static" else None,
-                    )
-                    held_rows[kind][a] = grip_all[rows] | held[rows]
+            if ep.episode_index not in held_all:  # every frame's gripper + held-object mask, per kind and arm
+                held_all[ep.episode_index] = {}
+                for kind, base in (("render", None), ("mount", mount)):
+                    held_all[ep.episode_index][kind] = {}
+                    for a in arms:
+                        grip_all = (
+                            base[a]
+                            if base is not None
+                            else rendered.for_frames(a, opening[a], len(state), depth=depth_all[a])
+                        )
+                        held = held_object_masks(
+                            depth_all[a],
+                            rgb_all[a],
+                            rel.contact,
+                            grip_all,
+                            camera_poses=None if held_guard == "view" else rel.source_camera_pose[a],
+                            intrinsics=held_k[a] if held_guard == "static" else None,
+                        )
+                        held_all[ep.episode_index][kind][a] = grip_all | held
+            held_rows = {kind: {a: m[a][rows] for a in arms} for kind, m in held_all[ep.episode_index].items()}
             # the rendered gripper alone on contactless rows (exact there, where the fixed-mount estimate
             # may take a steadily seen table for gripper); on contact-rich rows also what stays put while
             # held: the fixed-mount estimate and the held object
@@ -333,12 +345,8 @@ def main() -> None:
         # PSNR favours over a sample), hole-filling like the default
         VARIANTS["dcoda_full"] = ("dcoda", {"model": args.dcoda_model, "keep_observed": False})
         VARIANTS["dcoda_1step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 1})
-        # with the held object in its masks (augment --held-object-masks)
-        VARIANTS["dcoda_held"] = ("dcoda", {"model": args.dcoda_model})
-        HELD_MASK_VARIANTS["dcoda_held"] = "mount"
-        # with the hybrid masks (warp_hybridmask's)
-        VARIANTS["dcoda_hybrid"] = ("dcoda", {"model": args.dcoda_model})
-        HELD_MASK_VARIANTS["dcoda_hybrid"] = "hybrid"
+        # the fixed-mount masks alone (no held object, no render): augment's default before 2026-12-16
+        VARIANTS["dcoda_noheld"] = ("dcoda", {"model": args.dcoda_model})
 
     if args.variants:
         keep = args.variants.split(",")

@@ -265,7 +265,7 @@ class DCodaTransform:
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
-        from .synthesis.masks import ContactAwareMasks, held_object_masks
+        from .synthesis.masks import held_object_masks
 
         layout = source.layout
         n = len(ep)
@@ -307,11 +307,7 @@ class DCodaTransform:
                     a = arm.name
                     opening = None if arm.gripper_state_index is None else state[frames_of, arm.gripper_state_index]
                     dep = None if depth is None else depth[a][frames_of]
-                    if isinstance(mount_masks, ContactAwareMasks):
-                        grip = mount_masks.for_frames(a, opening, len(frames_of), dep, rel.contact[frames_of])
-                        fixed_mount = mount_masks.mount.for_frames(a, opening, len(frames_of))
-                    else:
-                        grip = fixed_mount = mount_masks.for_frames(a, opening, len(frames_of), depth=dep)
+                    grip, fixed_mount = mount_masks.with_mount(a, opening, len(frames_of), dep, rel.contact[frames_of])
                     if held:
                         grip = grip | held_object_masks(
                             depth[a],

@@ -473,11 +473,26 @@ class ContactAwareMasks:
         contact: np.ndarray | None = None,
     ) -> np.ndarray:
         """``bool (T, H, W)``; ``contact`` (``(T,)`` bool, None = none) marks the contact-rich frames."""
+        return self.with_mount(arm, opening, n, depth=depth, contact=contact)[0]
+
+    def with_mount(
+        self,
+        arm: str,
+        opening: np.ndarray | None,
+        n: int,
+        depth: np.ndarray | None = None,
+        contact: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(masks, fixed_mount)``: the frames' masks, and the fixed-mount estimate on every frame.
+
+        The held-object masks grow from the fixed-mount estimate (what stays put while held), which is
+        looked up once here for both uses.
+        """
+        mount = self.mount.for_frames(arm, opening, n)
         out = self.render.for_frames(arm, opening, n, depth=depth)
         if contact is not None and np.any(contact):
-            held = self.mount.for_frames(arm, opening, n) & np.asarray(contact, bool).reshape(n, 1, 1)
-            out = out | held
-        return out
+            out = out | (mount & np.asarray(contact, bool).reshape(n, 1, 1))
+        return out, mount
 
 
 def _rendered(profile: Any, image_size: int) -> GripperMasks | None:
@@ -524,8 +539,6 @@ def gripper_masks_for(
 
     if mode not in GRIPPER_MASK_MODES:
         raise ValueError(f"gripper masks must be one of {', '.join(GRIPPER_MASK_MODES)}, not {mode!r}")
-    if mode == "none":
-        return None
     if mode == "hybrid" and not contact_aware:
         raise ValueError(
             "--gripper-masks hybrid needs each frame's contact, which only augment has; train-model uses "
@@ -536,17 +549,22 @@ def gripper_masks_for(
             f"--gripper-masks {mode} estimates masks from stable wrist depth, but the dataset has none. "
             "Use --gripper-masks none (or render, for the simulator's rig)."
         )
-    if mode == "mount" or (mode == "auto" and has_depth and not contact_aware):
-        return estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
-    rendered = _rendered(profile, image_size)
-    if mode == "auto" and has_depth:  # contact-aware: hybrid on the simulator's rig, else the estimate
-        mount = estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
-        return mount if rendered is None else ContactAwareMasks(rendered, mount)
+    # Render only where the mode reads it (a sweep of the simulator per rig and image size).
+    needs_render = mode in ("render", "hybrid") or (mode == "auto" and (contact_aware or not has_depth))
+    rendered = _rendered(profile, image_size) if needs_render else None
+    if mode == "auto":
+        if has_depth:
+            mode = "hybrid" if contact_aware and rendered is not None else "mount"
+        else:
+            mode = "render" if rendered is not None else "none"
+    if mode == "none":
+        return None
     if rendered is None and mode in ("render", "hybrid"):
         raise ValueError(
             f"--gripper-masks {mode} needs a renderable gripper model, but robot profile {profile.name!r} is "
             "not the simulator's rig (gym_dcoda). Use --gripper-masks mount (needs wrist depth) or none."
         )
-    if mode == "hybrid":
-        return ContactAwareMasks(rendered, estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS))  # type: ignore[arg-type]
-    return rendered
+    if mode == "render":
+        return rendered
+    mount = estimate_masks(calib, source="depth", **MOUNT_MASK_PARAMS)
+    return mount if mode == "mount" else ContactAwareMasks(rendered, mount)  # type: ignore[arg-type]
