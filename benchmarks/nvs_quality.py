@@ -84,6 +84,8 @@ HELD_MASK_VARIANTS = {
     **{v: "hybrid" for v in (*LEARNED, "dcoda_full", "dcoda_1step")},
 }
 EVALS: dict[str, int] = {}
+# The grid's columns (between source and oracle): the baselines and the learned models at augment's defaults.
+GRID_VARIANTS = ("identity", "warp_hybridmask", "dmd", "dcoda")
 
 
 def ensure_dataset(task: str, root: Path, episodes: int, seed: int) -> Path:
@@ -302,16 +304,24 @@ def evaluate_task(
 
 
 def _save_grid(path: Path, images: dict, results: dict, truth: dict, contact: np.ndarray, arms: list[str]) -> None:
-    """PNG rows: per sample and arm, source | each variant | oracle (first episode, default range)."""
+    """PNG rows: per sample and arm, source | each grid variant | oracle (first episode, default range).
+
+    Samples: up to two contactless and two contact-rich rows (the first four alone are often all contactless,
+    hiding what the shared perturbation and the held-object masks do).
+    """
     import cv2
 
+    shown = {v: r for v, r in results.items() if v in GRID_VARIANTS} or results
+    free, rich = np.flatnonzero(~contact), np.flatnonzero(contact)
+    picks = sorted([*free[:: max(1, len(free) // 2)][:2], *rich[:: max(1, len(rich) // 2)][:2]])
     rows = []
-    for i in range(min(4, len(contact))):
+    for i in picks:
         for a in arms:
-            rows.append(np.concatenate([images[a][i], *[r.images[a][i] for r in results.values()], truth[a][i]], 1))
+            rows.append(np.concatenate([images[a][i], *[r.images[a][i] for r in shown.values()], truth[a][i]], 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), np.concatenate(rows, 0)[..., ::-1])
-    print(f"grid (source | {' | '.join(results)} | oracle) -> {path}")
+    kinds = ", ".join("contact-rich" if contact[i] else "contactless" for i in picks)
+    print(f"grid (source | {' | '.join(shown)} | oracle; rows: {kinds}, each left then right) -> {path}")
 
 
 def main() -> None:
