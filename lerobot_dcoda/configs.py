@@ -91,6 +91,11 @@ class AugmentConfig:
     seed: int = 0
     # Contactless rotation bound: "code" (±0.5°, default, see lerobot_dcoda/perturb/config.py), "paper" (±0.5 rad).
     rotation_bound: str = "code"
+    # Camera translation magnitude bounds (metres) of every perturbation, contactless and contact-rich (paper
+    # appendix: 1-2 cm). Smaller moves relabel the joints less (a median ~0.02 rad per joint at the defaults on
+    # the simulator's UR5e rig): a knob for how far the states move from the demonstrations.
+    min_translation: float = 0.01
+    max_translation: float = 0.02
     # Contact decomposition method (`hybrid` = proprioceptive OR depth boundary; see lerobot_dcoda/contacts).
     contact_method: str = "hybrid"
     # Gripper masks (the pixels a camera perturbation never moves): "auto", with wrist depth, is "hybrid" on

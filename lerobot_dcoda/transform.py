@@ -184,7 +184,13 @@ class DCodaTransform:
                 f"synthesizer {c.synthesizer!r} needs wrist depth, but {c.repo_id} has none; "
                 "use --synthesizer identity (or the learned dcoda model)."
             )
-        perturb = PerturbConfig(seed=c.seed, replace_every=c.k, rotation_bound=c.rotation_bound)
+        perturb = PerturbConfig(
+            seed=c.seed,
+            replace_every=c.k,
+            rotation_bound=c.rotation_bound,
+            min_translation=c.min_translation,
+            max_translation=c.max_translation,
+        )
         perturb.validate()
         contact = get_method(c.contact_method)
         # Gripper masks (image methods) are calibrated on the first episodes, then detection streams. The first

@@ -115,6 +115,27 @@ def test_identity_keeps_images_and_output_exists_is_refused(lift_ball_dataset, t
     assert "exists" in capsys.readouterr().err
 
 
+def test_translation_bounds_set_how_far_the_cameras_move(lift_ball_dataset, tmp_path, capsys):
+    args = ["augment", "--repo-id", lift_ball_dataset.repo_id, "--root", lift_ball_dataset.root]
+    args += ["--synthesizer", "identity", "--augmented-only"]
+    bad = [*args, "--output-root", str(tmp_path / "bad"), "--min-translation", "0.03", "--max-translation", "0.02"]
+    assert main(bad) == 1
+    assert "min_translation" in capsys.readouterr().err
+    out = tmp_path / "small"
+    assert main([*args, "--output-root", str(out), "--min-translation", "0.003", "--max-translation", "0.005"]) == 0
+    prov = json.loads((out / "meta" / "dcoda.json").read_text())
+    moves = [
+        np.linalg.norm(np.asarray(r[arm]["T"])[:3, 3])
+        for ep in prov["episodes"]
+        for r in ep.get("replaced_frames", [])
+        for arm in ("left", "right")
+    ]
+    # (this fixture's contact-rich frames find no feasible shared 3-5 mm move under the table / end-effector
+    # constraints and stay original; the contactless ones are what this checks)
+    assert len(moves) >= 10
+    assert min(moves) > 0.0029 and max(moves) < 0.0051, (min(moves), max(moves))
+
+
 def test_warp_needs_depth(tmp_path, capsys):
     from lerobot_dcoda.configs import RecordConfig
     from lerobot_dcoda.dataset.record import record
