@@ -62,12 +62,19 @@ from lerobot_dcoda.dataset.writer import write_json  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 POLICY_TEMPLATE = REPO / "policies" / "act_dcoda_chunk15.yaml"
-METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data", "dcoda_paper_rot")
+METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data", "dcoda_paper_rot", "identity_small")
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
 # +-0.5 rad contactless rotation bound instead of the code's +-0.5 deg default (issue 3 asks the default to be
 # chosen by measurement in the model benchmark, nvs_quality's by_range, and downstream: this cell).
-VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {"dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper"))}
+# identity_small: relabelling alone with 3-5 mm camera moves instead of 1-2 cm. On the CPU budget lift tray's
+# identity (and oracle) sets trained worse than none (4, 8% vs 24, 20% over training seeds 0-1): does a
+# smaller state displacement hurt less? (Contact-rich frames may find no feasible shared move that small and
+# stay original: the augmented set's dcoda.json counts them.)
+VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper")),
+    "identity_small": ("identity", ("--min-translation", "0.003", "--max-translation", "0.005")),
+}
 
 
 def synthesizer_of(method: str) -> str | None:
