@@ -130,9 +130,8 @@ def test_translation_bounds_set_how_far_the_cameras_move(lift_ball_dataset, tmp_
         for r in ep.get("replaced_frames", [])
         for arm in ("left", "right")
     ]
-    # (this fixture's contact-rich frames find no feasible shared 3-5 mm move under the table / end-effector
-    # constraints and stay original; the contactless ones are what this checks)
-    assert len(moves) >= 10
+    contact = [r for ep in prov["episodes"] for r in ep.get("replaced_frames", []) if r["contact"]]
+    assert len(moves) >= 10 and contact, "contact-rich frames find a shared move in a narrow range too"
     assert min(moves) > 0.0029 and max(moves) < 0.0051, (min(moves), max(moves))
 
 

@@ -96,9 +96,12 @@ class _ContactRichProblem:
         c = np.atleast_2d(np.asarray(c, dtype=np.float64))
         delta = c * cfg.max_translation
         mag = np.linalg.norm(delta, axis=1)
+        # The magnitude's margin is at most a quarter of its range: a fixed 1 mm closes a 3-5 mm range to one shell
+        # (4 mm exactly), which the annealer never hits, and every contact-rich frame stayed original.
+        m_mag = min(margin, 0.25 * (cfg.max_translation - cfg.min_translation))
         out = {
-            "min_translation": np.maximum(0.0, cfg.min_translation + margin - mag),
-            "max_translation": np.maximum(0.0, mag - (cfg.max_translation - margin)),
+            "min_translation": np.maximum(0.0, cfg.min_translation + m_mag - mag),
+            "max_translation": np.maximum(0.0, mag - (cfg.max_translation - m_mag)),
         }
         z = np.stack([self.ee[a][2, 3] + delta[:, 2] for a in self.arms])
         out["table_clearance"] = np.maximum(0.0, self.table + cfg.table_clearance + margin - z).max(0)
