@@ -54,20 +54,11 @@ class GripperMasks:
         inner = self.bin_edges[1:-1]
         return np.searchsorted(inner, np.asarray(opening, dtype=float), side="right")
 
-    def for_frames(
-        self,
-        arm: str,
-        opening: np.ndarray | None,
-        n: int,
-        depth: np.ndarray | None = None,
-        contact: np.ndarray | None = None,
-    ) -> np.ndarray:
+    def for_frames(self, arm: str, opening: np.ndarray | None, n: int, depth: np.ndarray | None = None) -> np.ndarray:
         """``bool (T, H, W)``: the mask of each frame, chosen by that frame's gripper opening.
 
         ``depth`` (the frames' wrist depth, ``(T, H, W)`` metres) refines rendered masks to the gripper
         pixels actually seen: where the frame is nearer than the gripper, something occludes it.
-        ``contact`` is accepted so that every gripper-mask kind is called alike, and ignored: one mask per
-        opening, whatever the arm touches (``synthesis.masks.ContactAwareMasks`` reads it).
         """
         b = self.bin_of(opening, n)
         out = self.masks[arm][b]
@@ -86,7 +77,9 @@ class GripperMasks:
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(masks, fixed_mount)``: the frames' masks and the part of them that stays put with the mount.
 
-        Held-object masks grow from the second; for one mask per opening both are the same array.
+        The call every gripper-mask kind answers alike (augment's); held-object masks grow from the second.
+        One mask per opening ignores ``contact`` (``synthesis.masks.ContactAwareMasks`` reads it), and both
+        parts are the same array.
         """
         out = self.for_frames(arm, opening, n, depth=depth)
         return out, out
