@@ -62,7 +62,10 @@ from lerobot_dcoda.dataset.writer import write_json  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 POLICY_TEMPLATE = REPO / "policies" / "act_dcoda_chunk15.yaml"
-METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data", "dcoda_paper_rot", "identity_small")
+METHODS = (
+    *("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data"),  # the issue's
+    *("dcoda_paper_rot", "identity_small", "duplicate"),  # diagnostics (see VARIANTS, Task.duplicate)
+)
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
 # +-0.5 rad contactless rotation bound instead of the code's +-0.5 deg default (issue 3 asks the default to be
@@ -111,7 +114,7 @@ class BenchConfig:
     methods: list[str]
     seeds: list[int]
     demos: int  # training demos per task (more_data adds as many again)
-    image_size: int  # wrist cameras, recording and evaluation alike (the bundled model wants 128)
+    image_size: int  # wrist cameras as recorded and augmented (the bundled model wants 128)
     steps: int  # ACT optimisation steps, the same for every method
     batch_size: int
     eval_episodes: int
@@ -137,6 +140,13 @@ class BenchConfig:
     # "mount", what auto was then
     gripper_masks: str = "auto"
     reduced_vs_paper: list[str] = dataclasses.field(default_factory=list)
+    # The wrist size ACT trains and is evaluated at (0: image_size). Smaller: every method's policy view is
+    # area-downscaled from its 128 px set, and evaluation renders at image_size and downscales the same way.
+    policy_image_size: int = 0
+
+    @property
+    def policy_size(self) -> int:
+        return self.policy_image_size or self.image_size
 
 
 PAPER = (
@@ -330,6 +340,26 @@ class Task:
 
         return build_step(self.dir / "more_data", params, build, f"{self.task}: {c.demos} + {c.demos} demos")
 
+    def duplicate(self) -> Path:
+        """The training demos twice over, unchanged: the control for what augmenting does besides relabelling.
+
+        Original ∪ augmented has twice the episodes, so at one step budget ACT sees each distinct frame half as
+        often; the twins also carry replaced states. identity (and oracle) trained worse than none on lift tray
+        at the CPU budget; this set has the doubling without any replaced state (LeRobot's ``merge_datasets``
+        of the demos with themselves), so it tells which of the two costs the points.
+        """
+        from lerobot.datasets.dataset_tools import merge_datasets
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        demos = self.demos()
+        params = {"base": done_marker(demos)["params"], "copies": 2}
+
+        def build(tmp: Path) -> None:
+            ds = LeRobotDataset(self.repo_id, root=demos)
+            merge_datasets([ds, ds], output_repo_id=f"{self.repo_id}_duplicate", output_dir=tmp)
+
+        return build_step(self.dir / "duplicate", params, build, f"{self.task}: demos twice over")
+
     def _record_cmd(self, root: Path, episodes: int, seed: int) -> list[str]:
         c = self.cfg
         return cli(
@@ -431,6 +461,8 @@ class Task:
             return self.demos()
         if method == "more_data":
             return self.more_data()
+        if method == "duplicate":
+            return self.duplicate()
         return self.augmented(method)
 
     def policy_view(self, method: str) -> Path:
@@ -450,13 +482,19 @@ class Task:
         src = self.dataset(method)
         spec = yaml.safe_load(POLICY_TEMPLATE.read_text())["policy"]
         keep = sorted({*spec["input_features"], *spec["output_features"]})
+        size = self.cfg.policy_size
         params = {"source": done_marker(src)["params"], "keep": keep}
+        if size != self.cfg.image_size:
+            params["image_size"] = size
 
         def build(tmp: Path) -> None:
             ds = LeRobotDataset(f"{self.repo_id}_{method}", root=src)
             missing = [k for k in keep if k not in ds.meta.features]
             if missing:
                 raise ValueError(f"{src} lacks the policy inputs {missing}")
+            if size != self.cfg.image_size:
+                downscaled(ds, keep, size, tmp, f"{self.repo_id}_{method}_policy")
+                return
             drop = [k for k in ds.meta.features if k not in keep and k not in DEFAULT_FEATURES]
             remove_feature(ds, drop, output_dir=tmp, repo_id=f"{self.repo_id}_{method}_policy")
 
@@ -465,8 +503,8 @@ class Task:
     def shared_steps(self, method: str) -> list[str]:
         """The shared folders ``method`` needs, for --dry-run (nothing is built)."""
         steps = ["demos"]
-        if method == "more_data":
-            steps.append("more_data")
+        if method in ("more_data", "duplicate"):
+            steps.append(method)
         synth = synthesizer_of(method)
         if synth in LEARNED and self.cfg.fine_tune_steps > 0:
             steps.append(f"models/{synth}")
@@ -477,6 +515,45 @@ class Task:
 
     def cached(self, step: str) -> bool:
         return done_marker(self.dir / step) is not None
+
+
+def downscaled(ds, keep: list[str], size: int, out: Path, repo_id: str) -> None:
+    """``keep`` of ``ds`` with its videos area-downscaled to ``size`` px, written as a new LeRobotDataset.
+
+    A smaller policy input is the cheapest way to more ACT steps on a CPU (ResNet18 dominates a step), while
+    synthesis needs the bundled model's 128 px: so every method is recorded and augmented at 128 and only
+    the policy's view is made small, the same way for all (``cv2.INTER_AREA``, as the evaluation env's
+    ``wrist_render_size`` does).
+    """
+    import cv2
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    features = {}
+    for k in keep:
+        ft = {key: val for key, val in ds.meta.features[k].items() if key != "info"}
+        if ft["dtype"] in ("video", "image"):
+            # stored as PNG frames: lossless (one more video encode at 64 px cost ~30 dB PSNR, as much as
+            # the render gap wrist_render_size avoids) and nothing to decode per training step
+            ft.update(dtype="image", shape=[size, size, ft["shape"][2]])
+        features[k] = ft
+    videos = [k for k in keep if features[k]["dtype"] == "image"]
+    new = LeRobotDataset.create(
+        repo_id, fps=ds.fps, root=out, features=features, robot_type=ds.meta.robot_type, use_videos=False
+    )
+    for ep in range(ds.meta.total_episodes):
+        row = ds.meta.episodes[ep]
+        for i in range(int(row["dataset_from_index"]), int(row["dataset_to_index"])):
+            item = ds[i]
+            frame = {"task": item["task"]}
+            for k in keep:
+                x = item[k].numpy()
+                if k in videos:  # CHW float in [0, 1] -> HWC uint8, downscaled
+                    hwc = (x.transpose(1, 2, 0) * 255.0).round().clip(0, 255).astype("uint8")
+                    x = cv2.resize(hwc, (size, size), interpolation=cv2.INTER_AREA)
+                frame[k] = x
+            new.add_frame(frame)
+        new.save_episode()
+    new.finalize()
 
 
 # ------------------------------------------------------------------------------------------------- cells
@@ -490,7 +567,7 @@ def policy_file(cfg: BenchConfig, work: Path, task: str) -> Path:
     chunk = CHUNK.get(task, 15)
     spec["policy"].update({**cfg.policy, "chunk_size": chunk, "n_action_steps": chunk, "device": cfg.device})
     for key in ("observation.images.left_wrist", "observation.images.right_wrist"):
-        spec["policy"]["input_features"][key]["shape"] = [3, cfg.image_size, cfg.image_size]
+        spec["policy"]["input_features"][key]["shape"] = [3, cfg.policy_size, cfg.policy_size]
     spec["batch_size"] = cfg.batch_size
     spec["num_workers"] = cfg.num_workers
     path = work / f"policy_{task}.yaml"
@@ -526,6 +603,7 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "k": cfg.k if synthesizer_of(method) is not None else None,
         **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
         **mask_settings(cfg, synthesizer_of(method)),
+        **({"policy_image_size": cfg.policy_size} if cfg.policy_size != cfg.image_size else {}),
     }
 
 
@@ -631,9 +709,11 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     cmd = cli(
         "eval", "--policy-path", str(train / "checkpoints" / "last" / "pretrained_model"), "--task", task,
         "--n-episodes", str(cfg.eval_episodes), "--batch-size", str(cfg.eval_batch_size), "--device", cfg.device,
-        "--seed", str(cfg.eval_seed), "--wrist-size", str(cfg.image_size), "--front-size", str(cfg.eval_front_size),
+        "--seed", str(cfg.eval_seed), "--wrist-size", str(cfg.policy_size), "--front-size", str(cfg.eval_front_size),
         "--output-dir", str(out),
     )  # fmt: skip
+    if cfg.policy_size != cfg.image_size:  # the pixels the policy was trained on: a large render, downscaled
+        cmd += ["--wrist-render-size", str(cfg.image_size)]
     run_logged(cmd, cdir / "eval.log")
     info = json.loads((out / "eval_info.json").read_text())
     overall = info.get("overall", info)
@@ -838,7 +918,7 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
         "demos": args.demos, "steps": args.steps, "eval_episodes": args.eval_episodes, "image_size": args.image_size,
         "batch_size": args.batch_size, "fine_tune_steps": args.fine_tune_steps, "device": args.device,
         "eval_batch_size": args.eval_batch_size, "save_freq": args.save_freq, "augment_workers": args.augment_workers,
-        "num_workers": args.num_workers,
+        "num_workers": args.num_workers, "policy_image_size": args.policy_image_size,
     }  # fmt: skip
     changed = []
     for k, v in overrides.items():
@@ -877,7 +957,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, help="ACT training steps (every method alike)")
     p.add_argument("--eval-episodes", type=int)
     p.add_argument("--eval-batch-size", type=int, help="environments lerobot-eval runs at once")
-    p.add_argument("--image-size", type=int, help="wrist camera size (recording and evaluation)")
+    p.add_argument("--image-size", type=int, help="wrist camera size as recorded and augmented")
+    p.add_argument("--policy-image-size", type=int, help="wrist size ACT trains and is evaluated at (0: image size)")
     p.add_argument("--batch-size", type=int, help="ACT batch size")
     p.add_argument("--policy", help="JSON overrides of the ACT policy section, e.g. '{\"dim_model\": 128}'")
     p.add_argument("--fine-tune-steps", type=int, help="train-model denoiser steps on the demos; 0 = bundled as is")

@@ -60,6 +60,9 @@ class EvalConfig:
     # Evaluation seeds start here; `record` starts at 0, so keep this above the recorded attempts.
     seed: int = 100000
     wrist_size: int = 128
+    # >0: render the wrists at this size and downscale to wrist_size (area), for a policy trained on a
+    # dataset recorded at this size and downscaled; 0: render at wrist_size
+    wrist_render_size: int = 0
     # 0: no front camera (a wrist-camera policy never reads it; ~40% faster; the videos then show both wrists)
     front_size: int = 128
     output_dir: str = "outputs/eval"

@@ -100,6 +100,48 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert (cell / "train.log").read_bytes() == log_before
 
 
+def test_small_policy_view_and_duplicate_control(tmp_path):
+    """A policy smaller than the recordings trains on area-downscaled PNG frames and is evaluated on a large
+    render downscaled the same way; ``duplicate`` is the demos twice over, frame for frame."""
+    import cv2
+    import numpy as np
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = _load()
+    work = tmp_path / "work"
+    args = TINY + ["--policy-image-size", "32", "--work-dir", str(work)]
+    args[args.index("--methods") + 1] = "none,duplicate"
+    args += ["--results", str(tmp_path / "d.json"), "--plot", ""]
+    assert ds.main(args) == 0
+    task = work / "coordinated_lift_ball"
+    demos = LeRobotDataset("d", root=task / "demos")
+    twice = LeRobotDataset("d2", root=task / "duplicate")
+    assert twice.meta.total_episodes == 2 * demos.meta.total_episodes
+    n = demos.meta.total_frames
+    assert twice.meta.total_frames == 2 * n
+    for i in (0, n - 1):
+        a, b = twice[i], twice[n + i]
+        assert int(b["episode_index"]) == int(a["episode_index"]) + demos.meta.total_episodes
+        for k in ("observation.state", "action", "observation.images.left_wrist"):
+            assert (a[k] == b[k]).all(), k
+    view = LeRobotDataset("v", root=task / "policy_view" / "none")
+    assert view.meta.features["observation.images.left_wrist"]["dtype"] == "image"
+    assert tuple(view.meta.features["observation.images.left_wrist"]["shape"]) == (32, 32, 3)
+    assert view.meta.total_frames == n
+    src = (demos[3]["observation.images.right_wrist"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+    want = cv2.resize(src, (32, 32), interpolation=cv2.INTER_AREA)
+    got = (view[3]["observation.images.right_wrist"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+    np.testing.assert_array_equal(got, want)  # lossless: PNG frames, not one more video encode
+    for method in ("none", "duplicate"):
+        cell = task / "cells" / f"{method}_seed0"
+        res = json.loads((cell / "result.json").read_text())
+        assert res["settings"]["policy_image_size"] == 32 and res["n_episodes"] == 1
+        policy = json.loads((cell / "train/checkpoints/last/pretrained_model/config.json").read_text())
+        assert policy["input_features"]["observation.images.left_wrist"]["shape"] == [3, 32, 32]
+        assert "--wrist-size 32 --front-size 0 --output-dir" in (log := (cell / "eval.log").read_text())
+        assert "--wrist-render-size 64" in log
+
+
 def test_partial_results_are_reported(tmp_path, capsys):
     """Finished cells are summarised; unfinished ones are listed as missing and shown as such in the table."""
     ds = _load()

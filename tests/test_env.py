@@ -71,6 +71,39 @@ def test_front_size_zero_leaves_the_front_camera_out():
         gym_dcoda.make_env("coordinated_lift_ball", front_size=-1)
 
 
+def test_wrist_render_size_gives_the_downscaled_large_render():
+    """A policy trained on 64 px views downscaled from 128 px recordings is evaluated on the same pixels."""
+    import cv2
+
+    from lerobot_dcoda.env_plugin.configuration_dcoda import DcodaEnvConfig
+
+    small = gym_dcoda.make_env("coordinated_lift_ball", wrist_size=32, front_size=0, wrist_render_size=64)
+    large = gym_dcoda.make_env("coordinated_lift_ball", wrist_size=64, front_size=0)
+    native = gym_dcoda.make_env("coordinated_lift_ball", wrist_size=32, front_size=0)
+    for env in (small, large, native):
+        env.reset(seed=5)
+    for _ in range(3):
+        act = small.home_action()
+        obs, *_ = small.step(act)
+        ref, *_ = large.step(act)
+        nat, *_ = native.step(act)
+        assert small.observation_space["pixels"]["left_wrist"].shape == (32, 32, 3)
+        for cam in ("left_wrist", "right_wrist"):
+            want = cv2.resize(ref["pixels"][cam], (32, 32), interpolation=cv2.INTER_AREA)
+            np.testing.assert_array_equal(obs["pixels"][cam], want)
+        # the reason the option exists: a native small render is another image
+        assert np.abs(nat["pixels"]["left_wrist"].astype(int) - obs["pixels"]["left_wrist"]).mean() > 1.0
+    for env in (small, large, native):
+        env.close()
+    cfg = DcodaEnvConfig(task="coordinated_lift_ball", wrist_size=32, front_size=0, wrist_render_size=64)
+    assert cfg.gym_kwargs["wrist_render_size"] == 64
+    assert cfg.features["pixels/left_wrist"].shape == (32, 32, 3)
+    with pytest.raises(ValueError, match="wrist_render_size"):
+        gym_dcoda.make_env("coordinated_lift_ball", wrist_size=64, wrist_render_size=32)
+    with pytest.raises(ValueError, match="RGB observations only"):
+        gym_dcoda.make_env("coordinated_lift_ball", wrist_size=32, wrist_render_size=64, depth=True)
+
+
 def test_reset_is_deterministic_under_a_seed():
     env = gym_dcoda.make_env("coordinated_lift_ball")
     a, _ = env.reset(seed=11)

@@ -12,6 +12,7 @@ import abc
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import cv2
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -45,12 +46,22 @@ class RenderConfig:
 
     wrist_size: int = 128
     front_size: int = 128
+    # Render the wrist RGB at this size and area-downscale it to ``wrist_size`` (0: render at wrist_size).
+    # For a policy trained on a dataset recorded large and downscaled (a small policy, a large synthesis
+    # model): MuJoCo's native small render is not that image (measured 26-29 dB PSNR between a 64 px render
+    # and a 128 px one downscaled), so evaluating on native renders would test the policy off its data.
+    wrist_render_size: int = 0
 
     def __post_init__(self) -> None:
         if self.wrist_size <= 0 or self.front_size < 0:
             raise ValueError(
                 f"wrist_size must be > 0 and front_size >= 0 (0 = no front camera); got {self.wrist_size}, "
                 f"{self.front_size}"
+            )
+        if self.wrist_render_size and self.wrist_render_size < self.wrist_size:
+            raise ValueError(
+                f"wrist_render_size ({self.wrist_render_size}) must be 0 or >= wrist_size ({self.wrist_size}): "
+                "it renders large and downscales"
             )
 
 
@@ -91,10 +102,13 @@ class BimanualUR5eEnv(gym.Env):
         front_size: int = 128,
         depth: bool = False,
         render_images: bool = True,
+        wrist_render_size: int = 0,
     ) -> None:
         self.task = task
         self.render_mode = render_mode
-        self.render_cfg = RenderConfig(wrist_size, front_size)
+        self.render_cfg = RenderConfig(wrist_size, front_size, wrist_render_size)
+        if depth and wrist_render_size:
+            raise ValueError("wrist_render_size downscales RGB observations only: record depth at wrist_size")
         self.depth = depth
         # Experts benchmarks and physics-only tests need no pixels: skipping them is ~10x faster.
         self.render_images = render_images
@@ -280,6 +294,10 @@ class BimanualUR5eEnv(gym.Env):
                     obs["depth"][c] = np.zeros((size, size, 1), np.float32)
             elif self.depth and c != "front":
                 obs["pixels"][c], obs["depth"][c] = self.render_rgbd(c)
+            elif c != "front" and self.render_cfg.wrist_render_size not in (0, size):
+                big = self._renderer(self.render_cfg.wrist_render_size)
+                big.update_scene(self.data, camera=self.cam_id[c])
+                obs["pixels"][c] = cv2.resize(big.render(), (size, size), interpolation=cv2.INTER_AREA)
             else:
                 obs["pixels"][c] = self.render_camera(c)
         self._last_pixels = obs["pixels"]

@@ -33,6 +33,7 @@ def build_command(cfg: EvalConfig, passthrough: list[str]) -> list[str]:
         f"--policy.path={cfg.policy_path}", f"--policy.device={cfg.device}",
         "--env.type=dcoda", f"--env.task={cfg.task}", "--env.discover_packages_path=lerobot_dcoda.env_plugin",
         f"--env.wrist_size={cfg.wrist_size}", f"--env.front_size={cfg.front_size}",
+        *([f"--env.wrist_render_size={cfg.wrist_render_size}"] if cfg.wrist_render_size else []),
         f"--eval.n_episodes={cfg.n_episodes}", f"--eval.batch_size={cfg.batch_size}",
         f"--seed={cfg.seed}", f"--output_dir={cfg.output_dir}",
         *passthrough,

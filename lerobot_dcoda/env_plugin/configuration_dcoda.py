@@ -35,6 +35,9 @@ class DcodaEnvConfig(EnvConfig):
     # None: the task's own limit (gym registration)
     episode_length: int | None = None
     wrist_size: int = 128
+    # >0: render the wrists at this size and area-downscale to wrist_size, as a dataset recorded at this
+    # size and downscaled for a small policy was made (a native small render differs: ~27 dB PSNR)
+    wrist_render_size: int = 0
     # 0: no front camera (wrist-camera policies do not read it; evaluation renders ~40% less)
     front_size: int = 128
     features: dict[str, PolicyFeature] = field(default_factory=dict)
@@ -68,6 +71,8 @@ class DcodaEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         kwargs: dict = {"wrist_size": self.wrist_size, "front_size": self.front_size}
+        if self.wrist_render_size:
+            kwargs["wrist_render_size"] = self.wrist_render_size
         if self.episode_length is not None:
             kwargs["max_episode_steps"] = self.episode_length
         return kwargs
