@@ -141,7 +141,9 @@ class BenchConfig:
     gripper_masks: str = "auto"
     reduced_vs_paper: list[str] = dataclasses.field(default_factory=list)
     # The wrist size ACT trains and is evaluated at (0: image_size). Smaller: every method's policy view is
-    # area-downscaled from its 128 px set, and evaluation renders at image_size and downscales the same way.
+    # area-downscaled from its 128 px set (PNG frames), and evaluation renders at image_size and downscales
+    # the same way. Measured on 2 cores, ACT dim 256, batch 8: 0.52 s per step at 64 px (update 0.41, data
+    # 0.10) vs ~0.75 at 128 px: the backbone is not most of a step, so 64 px buys ~1.4x the steps, not 4x.
     policy_image_size: int = 0
 
     @property
@@ -967,8 +969,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-workers", type=int, help="lerobot-train dataloader workers")
     p.add_argument("--device", help="cpu or cuda")
     p.add_argument("--work-dir", help="default: outputs/downstream/<config>")
-    p.add_argument("--results", default=str(RESULTS / "downstream.json"), help="the JSON summary")
-    p.add_argument("--plot", default=str(RESULTS / "downstream.png"), help="the bar chart ('' for none)")
+    p.add_argument("--results", help="the JSON summary (default: benchmarks/results/downstream[_<config>].json)")
+    p.add_argument("--plot", help="the bar chart ('' for none; default: beside the default results)")
     p.add_argument(
         "--ledger", help="committed per-cell results (default: <results stem>_cells/<config>/ beside --results)"
     )
@@ -983,10 +985,15 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cfg = make_config(args)
     work = Path(args.work_dir or REPO / "outputs" / "downstream" / cfg.name).resolve()
-    results, plot_path = Path(args.results), (Path(args.plot) if args.plot else None)
+    # the cpu config's summary is downstream.json (the issue's); another config's is downstream_<name>.json
+    stem = "downstream" if cfg.name == "cpu" else f"downstream_{cfg.name}"
+    results = Path(args.results) if args.results else RESULTS / f"{stem}.json"
+    plot_path = Path(args.plot) if args.plot else (RESULTS / f"{stem}.png" if args.plot is None else None)
     tasks = {t: Task(cfg, work, t) for t in cfg.tasks}
     # the committed per-cell results, beside the JSON summary: <results stem>_cells/<config>/
     ledger = Path(args.ledger) if args.ledger else results.parent / f"{results.stem}_cells" / cfg.name
+    if not args.ledger and not args.results:  # every config's cells in one committed ledger, by config name
+        ledger = RESULTS / "downstream_cells" / cfg.name
 
     if args.dry_run:
         rows = []
