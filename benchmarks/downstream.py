@@ -824,6 +824,24 @@ def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
     return {"success": success, "success_seeds": seeds_of, "missing": missing, "cells": cells, "shared_steps": shared}
 
 
+def widened(cfg: BenchConfig, ledger: Path) -> BenchConfig:
+    """``cfg`` with its tasks, methods and seeds widened to every cell the ledger holds for this config.
+
+    A run of a few cells (one method, one seed) ends by writing the summary; reporting only its own
+    selection would replace the committed table with a one-cell one. Cells measured under other settings
+    still do not count (``finished`` checks them): they show as missing.
+    """
+    tasks, methods, seeds = list(cfg.tasks), list(cfg.methods), list(cfg.seeds)
+    for f in sorted(ledger.glob("*/*_seed*.json")):
+        method, _, seed = f.stem.rpartition("_seed")
+        if method in METHODS and seed.isdigit():
+            task = f.parent.name
+            tasks += [task] if task not in tasks else []
+            methods += [method] if method not in methods else []
+            seeds += [int(seed)] if int(seed) not in seeds else []
+    return dataclasses.replace(cfg, tasks=tasks, methods=[m for m in METHODS if m in methods], seeds=sorted(seeds))
+
+
 def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | None, ledger: Path) -> dict:
     data = collect(cfg, work, ledger)
     success = data["success"]
@@ -1041,7 +1059,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
                 f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s)"
             )
-        report(cfg, work, results, plot_path, ledger)
+        report(widened(cfg, ledger), work, results, plot_path, ledger)
         for f in failures:
             print(f"failed: {f}")
         return 1 if failures else 0

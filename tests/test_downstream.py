@@ -176,6 +176,35 @@ def test_partial_results_are_reported(tmp_path, capsys):
     assert f"{n - 3} of {n} cells to run" in listing
 
 
+def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
+    """A run of one cell ends by writing the summary: it must keep the cells other runs measured."""
+    ds = _load()
+    work, ledger = tmp_path / "work", tmp_path / "downstream_cells" / "cpu"
+    full = ds.make_config(ds.build_parser().parse_args([]))
+    for task, method, seed, rate in (
+        ("coordinated_lift_ball", "none", 0, 0.2),
+        ("coordinated_lift_tray", "dcoda", 3, 0.6),
+        ("coordinated_lift_tray", "duplicate", 1, 0.1),
+    ):
+        f = ds.ledger_file(ledger, task, method, seed)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        res = {"settings": ds.cell_settings(full, task, method, seed), "success_rate": rate, "n_episodes": 50}
+        f.write_text(json.dumps(res))
+    narrow = ds.make_config(ds.build_parser().parse_args(["--tasks", "coordinated_lift_ball", "--methods", "none"]))
+    cfg = ds.widened(narrow, ledger)
+    assert cfg.tasks == ["coordinated_lift_ball", "coordinated_lift_tray"]
+    assert cfg.methods == ["none", "dcoda", "duplicate"] and cfg.seeds == [0, 1, 2, 3]
+    results = tmp_path / "downstream.json"
+    # the run itself: its one cell is in the ledger, so nothing trains; the summary holds all three
+    args = ["--tasks", "coordinated_lift_ball", "--methods", "none", "--seeds", "0", "--work-dir", str(work)]
+    assert ds.main([*args, "--results", str(results), "--plot", ""]) == 0
+    data = json.loads(results.read_text())
+    assert data["success"] == {
+        "coordinated_lift_ball": {"none": [0.2]},
+        "coordinated_lift_tray": {"dcoda": [0.6], "duplicate": [0.1]},
+    }
+
+
 def test_training_summary_reads_the_last_logged_step(tmp_path):
     """The loss / epoch parsed from a lerobot-train log (lines as lerobot 0.6.1 prints them)."""
     ds = _load()
