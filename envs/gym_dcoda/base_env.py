@@ -247,8 +247,8 @@ class BimanualUR5eEnv(gym.Env):
         mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), _SIM_STATE)
         mujoco.mj_forward(self.model, self.data)
 
-    def render_camera(self, cam: str, depth: bool = False) -> np.ndarray:
-        r = self._renderer(self._size(cam))
+    def render_camera(self, cam: str, depth: bool = False, size: int | None = None) -> np.ndarray:
+        r = self._renderer(size or self._size(cam))
         r.update_scene(self.data, camera=self.cam_id[cam])
         if not depth:
             return r.render()
@@ -295,9 +295,8 @@ class BimanualUR5eEnv(gym.Env):
             elif self.depth and c != "front":
                 obs["pixels"][c], obs["depth"][c] = self.render_rgbd(c)
             elif c != "front" and self.render_cfg.wrist_render_size not in (0, size):
-                big = self._renderer(self.render_cfg.wrist_render_size)
-                big.update_scene(self.data, camera=self.cam_id[c])
-                obs["pixels"][c] = cv2.resize(big.render(), (size, size), interpolation=cv2.INTER_AREA)
+                big = self.render_camera(c, size=self.render_cfg.wrist_render_size)
+                obs["pixels"][c] = cv2.resize(big, (size, size), interpolation=cv2.INTER_AREA)
             else:
                 obs["pixels"][c] = self.render_camera(c)
         self._last_pixels = obs["pixels"]
