@@ -345,10 +345,12 @@ class Task:
     def duplicate(self) -> Path:
         """The training demos twice over, unchanged: the control for what augmenting does besides relabelling.
 
-        Original ∪ augmented has twice the episodes, so at one step budget ACT sees each distinct frame half as
-        often; the twins also carry replaced states. identity (and oracle) trained worse than none on lift tray
-        at the CPU budget; this set has the doubling without any replaced state (LeRobot's ``merge_datasets``
-        of the demos with themselves), so it tells which of the two costs the points.
+        Original ∪ augmented has twice the episodes (at one step budget each distinct frame is seen half as
+        often, from the same sample distribution); the twins also carry replaced states and new images. This
+        set has the doubling alone (LeRobot's ``merge_datasets`` of the demos with themselves): what an
+        augmented set gains or loses against it is the augmentation's, not the doubling's. Measured on lift
+        tray at the CPU budget: 2, 8, 26% over three training seeds (none: 24, 20, 16, 8%), i.e. the gap that
+        identity / oracle showed against none there (4-8%) was training-run variance.
         """
         from lerobot.datasets.dataset_tools import merge_datasets
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -522,7 +524,7 @@ class Task:
 def downscaled(ds, keep: list[str], size: int, out: Path, repo_id: str) -> None:
     """``keep`` of ``ds`` with its videos area-downscaled to ``size`` px, written as a new LeRobotDataset.
 
-    A smaller policy input is the cheapest way to more ACT steps on a CPU (ResNet18 dominates a step), while
+    A smaller policy input buys ACT steps on a CPU (~1.4x at 64 px: see ``policy_image_size``), while
     synthesis needs the bundled model's 128 px: so every method is recorded and augmented at 128 and only
     the policy's view is made small, the same way for all (``cv2.INTER_AREA``, as the evaluation env's
     ``wrist_render_size`` does).
