@@ -289,8 +289,14 @@ def build_step(path: Path, params: dict, build, what: str) -> Path:
 
 
 def model_fingerprint(model: str) -> str | None:
-    """A hash of a synthesis model's files (names, sizes, model_index.json), so that a re-trained bundled model
-    or a rebuilt fine-tune invalidates the augmented datasets made with the old one."""
+    """What identifies a synthesis model, so that a re-trained bundled model or a rebuilt fine-tune with other
+    parameters invalidates the augmented datasets made with the old one.
+
+    A bundled model is its files (names, sizes, model_index.json). A fine-tune this benchmark built is its build
+    step's parameters (which hold its init's fingerprint): hashing its files would tie the fingerprint to what a
+    rebuild never reproduces (sample grids, logs, the absolute paths in model_index.json), and a fresh checkout
+    rebuilding a fine-tune with the same parameters would look like another model.
+    """
     import hashlib
 
     if model.startswith("bundled"):
@@ -301,6 +307,9 @@ def model_fingerprint(model: str) -> str | None:
     if not path.is_dir():
         return None
     h = hashlib.sha256()
+    if (marker := done_marker(path)) is not None:
+        h.update(json.dumps(marker["params"], sort_keys=True).encode())
+        return h.hexdigest()[:16]
     for f in sorted(p for p in path.rglob("*") if p.is_file() and p.name != DONE):
         h.update(f"{f.relative_to(path)}:{f.stat().st_size}".encode())
     if (path / "model_index.json").is_file():
@@ -388,6 +397,8 @@ class Task:
             "denoiser_steps": c.fine_tune_steps,
             "autoencoder_steps": c.fine_tune_autoencoder_steps,
             "demos": done_marker(demos)["params"],
+            # a re-trained bundled model rebuilds the fine-tunes made from it
+            "init_fingerprint": model_fingerprint(MODEL_INIT[variant]),
         }
 
         def build(tmp: Path) -> None:

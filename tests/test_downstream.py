@@ -242,3 +242,25 @@ def test_mask_settings_reach_only_mask_reading_cells(field, measured, gpu, other
         assert ds.cell_settings(changed, "coordinated_lift_ball", method, 0) == ds.cell_settings(
             cpu, "coordinated_lift_ball", method, 0
         )
+
+
+def test_a_fine_tunes_fingerprint_is_its_parameters_not_its_files(tmp_path):
+    """A rebuilt fine-tune (same parameters, other sample grids/logs/paths) keeps its fingerprint, so a fresh
+    checkout's rebuild does not invalidate finished cells; other parameters or another bundled init change it."""
+    mod = _load()
+    bundled = mod.model_fingerprint("bundled:dmd")
+    assert bundled is not None and bundled != mod.model_fingerprint("bundled")
+
+    def fine_tune(name: str, steps: int, extra: bytes) -> str:
+        d = tmp_path / name
+        d.mkdir()
+        (d / "samples.png").write_bytes(extra)  # what a rebuild never reproduces byte for byte
+        (d / "model_index.json").write_text(json.dumps({"root": str(d)}))
+        params = {"variant": "dmd", "denoiser_steps": steps, "init_fingerprint": bundled}
+        (d / mod.DONE).write_text(json.dumps({"params": params, "seconds": 1.0}))
+        return mod.model_fingerprint(str(d))
+
+    first = fine_tune("a", 300, b"x" * 10)
+    assert fine_tune("b", 300, b"y" * 99) == first
+    assert fine_tune("c", 301, b"x" * 10) != first
+    assert mod.model_fingerprint(str(tmp_path / "missing")) is None
