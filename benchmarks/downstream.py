@@ -64,7 +64,7 @@ REPO = Path(__file__).resolve().parent.parent
 POLICY_TEMPLATE = REPO / "policies" / "act_dcoda_chunk15.yaml"
 METHODS = (
     *("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data"),  # the issue's
-    *("dcoda_paper_rot", "identity_small", "duplicate"),  # diagnostics (see VARIANTS, Task.duplicate)
+    *("dcoda_paper_rot", "identity_small", "identity_nomove", "duplicate"),  # diagnostics: VARIANTS, Task.duplicate
 )
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
@@ -73,10 +73,14 @@ SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # identity_small: relabelling alone with 3-5 mm camera moves instead of 1-2 cm. On the CPU budget lift tray's
 # identity (and oracle) sets trained worse than none (4, 8% vs 24, 20% over training seeds 0-1): does a
 # smaller state displacement hurt less? (Contact-rich frames may find no feasible shared move that small and
-# stay original: the augmented set's dcoda.json counts them.)
+# stay original: the augmented set's dcoda.json counts them.) It did not (6%). identity_nomove: the whole
+# augment pipeline (twins written, every k-th state relabelled by IK) with a camera move of at most 0.1 mm and
+# no rotation (joint changes ~3e-4 rad, against ~0.02 rad per control step): it scores like `duplicate` if
+# the perturbation is what costs lift tray its points, like `identity` if something else in the twins does.
 VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {
     "dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper")),
     "identity_small": ("identity", ("--min-translation", "0.003", "--max-translation", "0.005")),
+    "identity_nomove": ("identity", ("--min-translation", "0", "--max-translation", "0.0001", "--rotation-bound", "0")),
 }
 
 

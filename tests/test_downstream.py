@@ -264,3 +264,19 @@ def test_a_fine_tunes_fingerprint_is_its_parameters_not_its_files(tmp_path):
     assert fine_tune("b", 300, b"y" * 99) == first
     assert fine_tune("c", 301, b"x" * 10) != first
     assert mod.model_fingerprint(str(tmp_path / "missing")) is None
+
+
+def test_every_variants_augment_flags_parse_into_a_valid_config():
+    """A variant's flags reach `augment` only when its cell runs, tens of minutes in: a misspelt or out-of-range
+    flag must fail here instead. identity_nomove is the pipeline without a move: at most 0.1 mm, no rotation."""
+    from lerobot_dcoda.cli.args import parse
+    from lerobot_dcoda.configs import AugmentConfig
+
+    mod = _load()
+    base = ["--repo-id", "local/x", "--output-repo-id", "local/y"]
+    for method, (synthesizer, flags) in mod.VARIANTS.items():
+        assert method in mod.METHODS and synthesizer in mod.SYNTHESIZERS
+        cfg = parse(AugmentConfig, [*base, "--synthesizer", synthesizer, *flags], prog="augment")
+        assert cfg.synthesizer == synthesizer
+    nomove = parse(AugmentConfig, [*base, *mod.VARIANTS["identity_nomove"][1]], prog="augment")
+    assert nomove.max_translation <= 1e-4 and float(nomove.rotation_bound) == 0.0
