@@ -362,8 +362,8 @@ class Task:
         often, from the same sample distribution); the twins also carry replaced states and new images. This
         set has the doubling alone (LeRobot's ``merge_datasets`` of the demos with themselves): what an
         augmented set gains or loses against it is the augmentation's, not the doubling's. Measured on lift
-        tray at the CPU budget: 2, 8, 26% over three training seeds (none: 24, 20, 16, 8%), i.e. the gap that
-        identity / oracle showed against none there (4-8%) was training-run variance.
+        tray at the CPU budget: 2, 8, 26% over three training seeds (none: 24, 20, 16, 8%): one run spans the
+        whole range, so the identity / oracle gap there (4-8%) is within training-run variance, not ruled out.
         """
         from lerobot.datasets.dataset_tools import merge_datasets
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
