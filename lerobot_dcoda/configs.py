@@ -183,6 +183,10 @@ class TrainModelConfig:
     # Episodes held out per dataset for the validation PSNR / sample grids.
     holdout_episodes: int = 1
     autoencoder_steps: int = 4000
+    # What the autoencoder stage trains: "all" (encoder and decoder) or "decoder" (needs --init: the encoder is
+    # frozen, so the latent space, and every denoiser trained on it, stays valid; with --denoiser-steps 0 this
+    # writes the init model with the refined decoder, as Stable Diffusion's ft-MSE decoder was made).
+    autoencoder_train: str = "all"
     autoencoder_batch_size: int = 32
     autoencoder_crop: int = 64
     autoencoder_lr: float = 1e-3

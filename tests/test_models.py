@@ -244,3 +244,48 @@ def test_fine_tune_from_a_trained_model(lift_ball_dataset, tiny_model, tmp_path)
     ]
     assert any(moved)  # the denoiser was trained further
     assert ft.info.training["init"] == str(tiny_model)
+
+
+def test_refining_the_decoder_keeps_the_latent_space_and_the_denoisers(lift_ball_dataset, tiny_model, tmp_path):
+    """--autoencoder-train decoder: only the decoder moves, so the init's denoiser still fits the latents and the
+    run writes a whole model; its reconstructions of the training frames get closer to the frames."""
+    from lerobot_dcoda.configs import TrainModelConfig
+    from lerobot_dcoda.models.data import load_frames
+    from lerobot_dcoda.models.pipeline import SynthesisModel
+    from lerobot_dcoda.models.training import train_model
+    from lerobot_dcoda.synthesis.metrics import psnr
+
+    out = _train(
+        lift_ball_dataset, tmp_path / "dec", "--init", str(tiny_model), "--autoencoder-train", "decoder",
+        "--autoencoder-steps", "60", "--autoencoder-lr", "5e-4", "--denoiser-steps", "0",
+    )  # fmt: skip
+    base, ref = SynthesisModel.from_pretrained(tiny_model), SynthesisModel.from_pretrained(out)
+    for a, b in zip(base.autoencoder.encoder.parameters(), ref.autoencoder.encoder.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert any(
+        not torch.equal(a, b)
+        for a, b in zip(base.autoencoder.decoder.parameters(), ref.autoencoder.decoder.parameters(), strict=True)
+    )
+    for a, b in zip(base.denoisers["joint"].parameters(), ref.denoisers["joint"].parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert ref.autoencoder.config.scaling_factor == base.autoencoder.config.scaling_factor
+    assert ref.info.residual_scale == base.info.residual_scale and ref.info.variant == "dcoda"
+    assert ref.info.training["autoencoder_refinement"]["config"]["autoencoder_train"] == "decoder"
+
+    frames = load_frames([(lift_ball_dataset.repo_id, lift_ball_dataset.root)], holdout_episodes=1)
+    imgs = torch.from_numpy(frames.rgb["left"][::4])
+    z = base.autoencoder.encode_images(imgs)
+    torch.testing.assert_close(z, ref.autoencoder.encode_images(imgs))  # the same latents
+    before = psnr(base.autoencoder.decode_images(z).numpy(), imgs.numpy())
+    after = psnr(ref.autoencoder.decode_images(z).numpy(), imgs.numpy())
+    assert after > before + 0.2, (before, after)
+
+    with pytest.raises(ValueError, match="--init"):
+        train_model(
+            TrainModelConfig(
+                repo_id=lift_ball_dataset.repo_id,
+                root=lift_ball_dataset.root,
+                output_dir=str(tmp_path / "x"),
+                autoencoder_train="decoder",
+            )
+        )

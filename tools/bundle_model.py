@@ -42,8 +42,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("training_dir", help="the OUT of tools/train_bundled_model.sh (holds autoencoder/, dcoda/, dmd/)")
     ap.add_argument("--variants", nargs="+", default=["dcoda", "dmd"])
+    ap.add_argument(
+        "--refinement",
+        action="store_true",
+        help="training_dir is the OUT of tools/refine_bundled_decoder.sh: bundle its models and add a decoder "
+        "refinement section to TRAINING.md (the denoisers' own training record stays as it was)",
+    )
     args = ap.parse_args()
     root = Path(args.training_dir)
+    if args.refinement:
+        _bundle_refinement(root, args.variants)
+        return
     lines = [
         "# How the bundled models were trained",
         "",
@@ -83,6 +92,39 @@ def main() -> None:
     lines.append(f"Total: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).")
     (BUNDLED_DIR / "TRAINING.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+REFINEMENT = "## Decoder refinement (encoder frozen)"
+
+
+def _bundle_refinement(root: Path, variants: list[str]) -> None:
+    """Swap in the refined decoder; the denoisers are bit-identical to the bundled ones (the run checks their
+    latent space is unchanged), so TRAINING.md keeps their record and gains the refinement's."""
+    for variant in variants:
+        model = SynthesisModel.from_pretrained(root / variant)
+        dst = BUNDLED_DIR / variant
+        shutil.rmtree(dst)
+        model.save_pretrained(dst, half=True)
+    records = [json.loads(line) for line in (root / "dcoda" / "train_log.jsonl").read_text().splitlines()]
+    vals = [r for r in records if r["stage"] == "autoencoder" and "val_psnr" in r]
+    cfg = SynthesisModel.from_pretrained(root / "dcoda").info.training["autoencoder_refinement"]["config"]
+    text = (BUNDLED_DIR / "TRAINING.md").read_text()
+    text = text.split(REFINEMENT)[0].rstrip("\n")
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("Total: "))
+    total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
+    if total > LIMIT_MB * 1e6:
+        raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
+    text += (
+        f"\n\n{REFINEMENT}\n\n"
+        f"From `tools/refine_bundled_decoder.sh`: the shared autoencoder's decoder trained further on the same "
+        f"14 datasets with the encoder frozen (latents bit-identical, so both denoisers are kept unchanged): "
+        f"{vals[-1]['step']} steps, batch {cfg['autoencoder_batch_size']}, {cfg['autoencoder_crop']}px crops, "
+        f"lr {cfg['autoencoder_lr']:g} (cosine), {vals[-1]['sec'] / 60:.0f} min wall. Held-out reconstruction "
+        f"(median PSNR of the validation frames): {vals[0]['val_psnr']:.3f} dB before, "
+        f"{vals[-1]['val_psnr']:.3f} dB after.\n\nTotal: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).\n"
+    )
+    (BUNDLED_DIR / "TRAINING.md").write_text(text)
+    print(text)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,15 @@ def main(argv: list[str]) -> None:
 
     cfg = parse(TrainModelConfig, argv, prog="lerobot-dcoda train-model")
     out = train_model(cfg)
+    if not (out / "model_index.json").is_file():  # --denoiser-steps 0 with a new latent space
+        print(
+            f"autoencoder written to {out / 'autoencoder'}\n"
+            f"train denoisers on it with: lerobot-dcoda train-model ... --autoencoder {out}"
+        )
+        return
+    from ..models.pipeline import ModelInfo
+
     print(
         f"synthesis model written to {out}\n"
-        f"use it with: lerobot-dcoda augment --synthesizer {cfg.variant} --model {out}"
+        f"use it with: lerobot-dcoda augment --synthesizer {ModelInfo.read(out).variant} --model {out}"
     )

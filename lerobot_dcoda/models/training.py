@@ -109,7 +109,14 @@ def train_autoencoder(
     )
     train_idx = np.flatnonzero(~frames.holdout)
     val_idx = np.flatnonzero(frames.holdout)[:: max(1, int(frames.holdout.sum()) // 64)][:64]
-    opt = torch.optim.AdamW(ae.parameters(), lr=cfg.autoencoder_lr, weight_decay=0.0)
+    decoder_only = cfg.autoencoder_train == "decoder"
+    if decoder_only:
+        if init is None:
+            raise ValueError("--autoencoder-train decoder refines a trained model's decoder: give --init")
+        for p in ae.encoder.parameters():
+            p.requires_grad_(False)
+    trained = [p for p in ae.parameters() if p.requires_grad]
+    opt = torch.optim.AdamW(trained, lr=cfg.autoencoder_lr, weight_decay=0.0)
     ema = EMAModel(ae.parameters(), decay=cfg.ema_decay)
     ck = _Checkpointer(out, "autoencoder")
     step = 0
@@ -136,6 +143,10 @@ def train_autoencoder(
     bar = tqdm(total=total, initial=step, desc="autoencoder", disable=not cfg.progress)
     t0 = time.perf_counter()
     meter = _LossMeter(bar, log, "autoencoder", cfg.log_every, main)
+    if init is not None and step == 0 and main:  # a fine-tune's starting point, for the before / after figure
+        model = accelerator.unwrap_model(ae)
+        val = _ae_validation(model, ema, frames, val_idx, out / "samples" / "autoencoder_000000.png")
+        _log(log, {"stage": "autoencoder", "step": 0, "val_psnr": val, "sec": 0.0})
     while step < total:
         idx = rng.choice(train_idx, cfg.autoencoder_batch_size)
         arms = rng.integers(0, len(ARMS), len(idx))
@@ -148,8 +159,9 @@ def train_autoencoder(
         x = torch.from_numpy(np.ascontiguousarray(batch)).to(dev).permute(0, 3, 1, 2).float() / 127.5 - 1.0
         rec, mean, logvar = ae(x)
         err = rec - x
-        kl = 0.5 * (mean.pow(2) + logvar.exp() - 1.0 - logvar).mean()
-        loss = err.abs().mean() + err.pow(2).mean() + cfg.kl_weight * kl
+        loss = err.abs().mean() + err.pow(2).mean()
+        if not decoder_only:  # a frozen encoder's posterior is fixed: no KL term to train
+            loss = loss + cfg.kl_weight * 0.5 * (mean.pow(2) + logvar.exp() - 1.0 - logvar).mean()
         opt.zero_grad(set_to_none=True)
         accelerator.backward(loss)
         opt.step()
@@ -397,6 +409,10 @@ def _denoiser_validation(cfg, dens, emas, ae, pairs: PairSet, val_idx: torch.Ten
     }
 
 
+def _same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k].cpu(), b[k].cpu()) for k in a)
+
+
 def _autoencoder_dir(spec: str) -> Path:
     """The autoencoder folder of a model directory, of an autoencoder-only run (``--denoiser-steps 0``), or bundled."""
     path = Path(spec).expanduser()
@@ -435,6 +451,13 @@ def train_model(cfg: TrainModelConfig) -> Path:
 
     if cfg.variant not in ("dcoda", "dmd"):
         raise ValueError(f"--variant must be dcoda or dmd, got {cfg.variant!r}")
+    if cfg.autoencoder_train not in ("all", "decoder"):
+        raise ValueError(f"--autoencoder-train must be all or decoder, got {cfg.autoencoder_train!r}")
+    if cfg.autoencoder_train == "decoder" and (cfg.autoencoder or not cfg.init):
+        raise ValueError(
+            "--autoencoder-train decoder refines the decoder of the --init model's autoencoder (the encoder stays "
+            "frozen); give --init bundled (or a model directory) and no --autoencoder"
+        )
     out = Path(cfg.output_dir)
     if (out / "model_index.json").exists() and not (cfg.resume or cfg.overwrite):
         raise FileExistsError(f"{out} already holds a model; pass --resume to continue training it or --overwrite")
@@ -456,10 +479,11 @@ def train_model(cfg: TrainModelConfig) -> Path:
         robot_profile=cfg.robot_profile,
         gripper_masks=cfg.gripper_masks,
     )
-    init = None
+    init, init_encoder = None, {}
     if cfg.init:
         init = SynthesisModel.from_pretrained(resolve_model_path(cfg.init))
         init.check_compatible(frames.image_size, list(ARMS), None, strict_robot=False)
+        init_encoder = {k: v.clone() for k, v in init.autoencoder.encoder.state_dict().items()}
     # 1. autoencoder
     ae_dir = out / "autoencoder"
     if cfg.autoencoder:
@@ -478,6 +502,18 @@ def train_model(cfg: TrainModelConfig) -> Path:
     for p in ae.parameters():
         p.requires_grad_(False)
     if cfg.denoiser_steps <= 0:
+        if init is not None and _same_weights(ae.encoder.state_dict(), init_encoder):
+            # the latent space is the encoder's: unchanged, the init's denoisers still fit it, so this run's
+            # output is a whole model (e.g. the init with a refined decoder), not just an autoencoder
+            info = ModelInfo(
+                **{
+                    **init.info.__dict__,
+                    "training": {**init.info.training, "autoencoder_refinement": {"config": asdict(cfg)}},
+                }
+            )
+            if accelerator.is_main_process:
+                SynthesisModel(info, ae.cpu(), init.denoisers, init.scheduler).save_pretrained(out)
+            accelerator.wait_for_everyone()
         return out
     # 2. pairs (cached: a resumed run does not warp again)
     cache = _pairs_cache(cfg, ae, out)

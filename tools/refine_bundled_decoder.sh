@@ -1,0 +1,35 @@
+#!/bin/bash
+# Refine the bundled models' shared decoder with the encoder frozen (issue 4 item 1: >= 30 dB reconstructions).
+# The latent space is the encoder's, so both bundled denoisers stay valid unchanged; only the decoder learns to
+# read the same latents more sharply (the recipe of Stable Diffusion's ft-MSE decoder).
+#   DATA=outputs/train_data OUT=outputs/refine STEPS=8000 bash tools/refine_bundled_decoder.sh
+# then: .venv/bin/python tools/bundle_model.py OUT --refinement
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+DATA=${DATA:-outputs/train_data}
+OUT=${OUT:-outputs/refine}
+STEPS=${STEPS:-8000}
+LR=${LR:-5e-4}
+INIT_DCODA=${INIT_DCODA:-bundled}
+INIT_DMD=${INIT_DMD:-bundled:dmd}
+export HF_HUB_OFFLINE=1
+TASKS="coordinated_lift_ball coordinated_lift_tray coordinated_push_box dual_push_buttons bimanual_straighten_rope lift_drawer push_block"
+ids=(); roots=()
+for t in $TASKS; do
+  for set in train train2; do
+    if [ ! -f "$DATA/${set}_$t/meta/info.json" ]; then
+      seed=0; [ $set = train2 ] && seed=1000
+      $PY -m lerobot_dcoda.cli.main record --task $t --num-episodes 6 --seed $seed --repo-id local/${set}_$t --root "$DATA/${set}_$t"
+    fi
+    ids+=("local/${set}_$t"); roots+=("$DATA/${set}_$t")
+  done
+done
+common=(--repo-ids "${ids[@]}" --roots "${roots[@]}" --denoiser-steps 0 --resume)
+# 1. the joint model's decoder (the dcoda and dmd bundles share one autoencoder)
+$PY -m lerobot_dcoda.cli.main train-model "${common[@]}" --output-dir "$OUT/dcoda" --init "$INIT_DCODA" \
+  --autoencoder-train decoder --autoencoder-steps $STEPS --autoencoder-lr $LR --num-threads ${THREADS:-0}
+# 2. dmd gets the same autoencoder: same encoder as its init, so its denoisers are kept as they are
+$PY -m lerobot_dcoda.cli.main train-model "${common[@]}" --output-dir "$OUT/dmd" --init "$INIT_DMD" \
+  --autoencoder "$OUT/dcoda"
+echo "refined: $OUT/dcoda $OUT/dmd"
