@@ -187,6 +187,9 @@ class TrainModelConfig:
     # frozen, so the latent space, and every denoiser trained on it, stays valid; with --denoiser-steps 0 this
     # writes the init model with the refined decoder, as Stable Diffusion's ft-MSE decoder was made).
     autoencoder_train: str = "all"
+    # With --autoencoder-train decoder: residual blocks added to each decoder stage first (starting as the
+    # identity, so training starts from the init's reconstructions); decoding costs a little more per block.
+    decoder_extra_blocks: int = 0
     autoencoder_batch_size: int = 32
     autoencoder_crop: int = 64
     autoencoder_lr: float = 1e-3

@@ -258,14 +258,12 @@ def test_refining_the_decoder_keeps_the_latent_space_and_the_denoisers(lift_ball
     out = _train(
         lift_ball_dataset, tmp_path / "dec", "--init", str(tiny_model), "--autoencoder-train", "decoder",
         "--autoencoder-steps", "60", "--autoencoder-lr", "5e-4", "--denoiser-steps", "0",
+        "--decoder-extra-blocks", "1",
     )  # fmt: skip
     base, ref = SynthesisModel.from_pretrained(tiny_model), SynthesisModel.from_pretrained(out)
     for a, b in zip(base.autoencoder.encoder.parameters(), ref.autoencoder.encoder.parameters(), strict=True):
         assert torch.equal(a, b)
-    assert any(
-        not torch.equal(a, b)
-        for a, b in zip(base.autoencoder.decoder.parameters(), ref.autoencoder.decoder.parameters(), strict=True)
-    )
+    assert ref.autoencoder.config.decoder_layers_per_block == 3  # the tiny decoder's 2 blocks per stage, plus 1
     for a, b in zip(base.denoisers["joint"].parameters(), ref.denoisers["joint"].parameters(), strict=True):
         assert torch.equal(a, b)
     assert ref.autoencoder.config.scaling_factor == base.autoencoder.config.scaling_factor
@@ -289,3 +287,22 @@ def test_refining_the_decoder_keeps_the_latent_space_and_the_denoisers(lift_ball
                 autoencoder_train="decoder",
             )
         )
+
+
+def test_a_grown_decoder_starts_as_the_decoder_it_grew_from():
+    """Extra residual blocks start as the identity: growing changes capacity, not the reconstructions."""
+    from lerobot_dcoda.models.autoencoder import WristAutoencoder
+
+    torch.manual_seed(0)
+    ae = WristAutoencoder(latent_channels=4, block_out_channels=(8, 16, 32)).eval()
+    grown = ae.grown_decoder(2).eval()
+    assert len(list(grown.decoder)) == len(list(ae.decoder)) + 2 * 3
+    z = torch.randn(2, 4, 16, 16)
+    torch.testing.assert_close(grown.decode(z), ae.decode(z), rtol=0, atol=1e-6)
+    x = torch.rand(2, 3, 128, 128) * 2 - 1
+    torch.testing.assert_close(grown.encode(x), ae.encode(x), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="--autoencoder-train decoder"):
+        from lerobot_dcoda.configs import TrainModelConfig
+        from lerobot_dcoda.models.training import train_model
+
+        train_model(TrainModelConfig(repo_id="local/x", decoder_extra_blocks=1))

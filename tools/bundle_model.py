@@ -118,6 +118,7 @@ def _bundle_refinement(root: Path, variants: list[str]) -> None:
         f"\n\n{REFINEMENT}\n\n"
         f"From `tools/refine_bundled_decoder.sh`: the shared autoencoder's decoder trained further on the same "
         f"14 datasets with the encoder frozen (latents bit-identical, so both denoisers are kept unchanged): "
+        f"{cfg.get('decoder_extra_blocks', 0)} residual block(s) added per decoder stage (identity at the start), "
         f"{vals[-1]['step']} steps, batch {cfg['autoencoder_batch_size']}, {cfg['autoencoder_crop']}px crops, "
         f"lr {cfg['autoencoder_lr']:g} (cosine), {vals[-1]['sec'] / 60:.0f} min wall. Held-out reconstruction "
         f"(median PSNR of the validation frames): {vals[0]['val_psnr']:.3f} dB before, "

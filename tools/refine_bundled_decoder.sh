@@ -1,15 +1,17 @@
 #!/bin/bash
 # Refine the bundled models' shared decoder with the encoder frozen (issue 4 item 1: >= 30 dB reconstructions).
 # The latent space is the encoder's, so both bundled denoisers stay valid unchanged; only the decoder learns to
-# read the same latents more sharply (the recipe of Stable Diffusion's ft-MSE decoder).
-#   DATA=outputs/train_data OUT=outputs/refine STEPS=8000 bash tools/refine_bundled_decoder.sh
+# read the same latents more sharply (the recipe of Stable Diffusion's ft-MSE decoder), with one more residual block
+# per decoder stage (it starts as the identity, so training starts from the bundled reconstructions).
+#   DATA=outputs/train_data OUT=outputs/refine STEPS=3500 EXTRA=1 bash tools/refine_bundled_decoder.sh
 # then: .venv/bin/python tools/bundle_model.py OUT --refinement
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 DATA=${DATA:-outputs/train_data}
 OUT=${OUT:-outputs/refine}
-STEPS=${STEPS:-8000}
+STEPS=${STEPS:-3500}
+EXTRA=${EXTRA:-1}  # residual blocks added per decoder stage (identity at the start)
 LR=${LR:-5e-4}
 INIT_DCODA=${INIT_DCODA:-bundled}
 INIT_DMD=${INIT_DMD:-bundled:dmd}
@@ -28,7 +30,7 @@ done
 common=(--repo-ids "${ids[@]}" --roots "${roots[@]}" --denoiser-steps 0 --resume)
 # 1. the joint model's decoder (the dcoda and dmd bundles share one autoencoder)
 $PY -m lerobot_dcoda.cli.main train-model "${common[@]}" --output-dir "$OUT/dcoda" --init "$INIT_DCODA" \
-  --autoencoder-train decoder --autoencoder-steps $STEPS --autoencoder-lr $LR --num-threads ${THREADS:-0}
+  --autoencoder-train decoder --decoder-extra-blocks $EXTRA --autoencoder-steps $STEPS --autoencoder-lr $LR --num-threads ${THREADS:-0}
 # 2. dmd gets the same autoencoder: same encoder as its init, so its denoisers are kept as they are
 $PY -m lerobot_dcoda.cli.main train-model "${common[@]}" --output-dir "$OUT/dmd" --init "$INIT_DMD" \
   --autoencoder "$OUT/dcoda"

@@ -56,8 +56,10 @@ class WristAutoencoder(ModelMixin, ConfigMixin):
         block_out_channels: tuple[int, ...] = (64, 128),
         layers_per_block: int = 1,
         scaling_factor: float = 1.0,
+        decoder_layers_per_block: int | None = None,
     ) -> None:
         super().__init__()
+        dec_layers = layers_per_block + 1 if decoder_layers_per_block is None else decoder_layers_per_block
         chans = list(block_out_channels)
         enc: list[nn.Module] = [nn.PixelUnshuffle(2), nn.Conv2d(4 * in_channels, chans[0], 3, padding=1)]
         for i, c in enumerate(chans):
@@ -74,7 +76,7 @@ class WristAutoencoder(ModelMixin, ConfigMixin):
         dec: list[nn.Module] = [nn.Conv2d(latent_channels, chans[-1], 3, padding=1)]
         for i in reversed(range(len(chans))):
             c = chans[i]
-            dec += [_res(c, c) for _ in range(layers_per_block + 1)]
+            dec += [_res(c, c) for _ in range(dec_layers)]
             if i:
                 # sub-pixel upsampling: cheaper on a CPU than nearest + conv at the higher resolution
                 dec += [nn.Conv2d(c, 4 * chans[i - 1], 3, padding=1), nn.PixelShuffle(2)]
@@ -85,6 +87,33 @@ class WristAutoencoder(ModelMixin, ConfigMixin):
         ]
         dec.append(nn.PixelShuffle(2))
         self.decoder = nn.Sequential(*dec)
+
+    def grown_decoder(self, extra_blocks: int) -> WristAutoencoder:
+        """A copy with ``extra_blocks`` more residual blocks per decoder stage, each starting as the identity
+        (zeroed last convolution), so the copy decodes exactly like this model until it is trained: more decoder
+        capacity for a refinement that keeps the encoder, hence the latent space, untouched."""
+        cfg = dict(self.config)
+        cfg = {k: v for k, v in cfg.items() if not k.startswith("_")}
+        cfg["decoder_layers_per_block"] = self._decoder_layers + extra_blocks
+        new = type(self)(**cfg)
+        new.encoder.load_state_dict(self.encoder.state_dict())
+        old_mods, new_mods = list(self.decoder), list(new.decoder)
+        i = 0
+        for j, m in enumerate(new_mods):
+            if isinstance(m, _Res) and not (i < len(old_mods) and isinstance(old_mods[i], _Res)):
+                nn.init.zeros_(m.conv2.weight)  # a residual block with no residual: the identity
+                nn.init.zeros_(m.conv2.bias)
+                continue
+            if type(old_mods[i]) is not type(m):
+                raise RuntimeError(f"decoder layouts diverge at layer {j}: {type(old_mods[i])} vs {type(m)}")
+            m.load_state_dict(old_mods[i].state_dict())
+            i += 1
+        return new.to(self.device, self.dtype)
+
+    @property
+    def _decoder_layers(self) -> int:
+        n = self.config.decoder_layers_per_block
+        return self.config.layers_per_block + 1 if n is None else n
 
     @property
     def downsample_factor(self) -> int:

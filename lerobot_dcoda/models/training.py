@@ -113,6 +113,8 @@ def train_autoencoder(
     if decoder_only:
         if init is None:
             raise ValueError("--autoencoder-train decoder refines a trained model's decoder: give --init")
+        if cfg.decoder_extra_blocks > 0:
+            ae = ae.grown_decoder(cfg.decoder_extra_blocks).train()
         for p in ae.encoder.parameters():
             p.requires_grad_(False)
     trained = [p for p in ae.parameters() if p.requires_grad]
@@ -453,6 +455,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
         raise ValueError(f"--variant must be dcoda or dmd, got {cfg.variant!r}")
     if cfg.autoencoder_train not in ("all", "decoder"):
         raise ValueError(f"--autoencoder-train must be all or decoder, got {cfg.autoencoder_train!r}")
+    if cfg.decoder_extra_blocks and cfg.autoencoder_train != "decoder":
+        raise ValueError("--decoder-extra-blocks grows the decoder of a refinement: add --autoencoder-train decoder")
     if cfg.autoencoder_train == "decoder" and (cfg.autoencoder or not cfg.init):
         raise ValueError(
             "--autoencoder-train decoder refines the decoder of the --init model's autoencoder (the encoder stays "
