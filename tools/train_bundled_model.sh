@@ -10,17 +10,7 @@ OUT=${OUT:-outputs/bundled_training}
 AE_STEPS=${AE_STEPS:-4000}
 DEN_STEPS=${DEN_STEPS:-6000}
 export HF_HUB_OFFLINE=1
-TASKS="coordinated_lift_ball coordinated_lift_tray coordinated_push_box dual_push_buttons bimanual_straighten_rope lift_drawer push_block"
-ids=(); roots=()
-for t in $TASKS; do
-  for set in train train2; do
-    if [ ! -f "$DATA/${set}_$t/meta/info.json" ]; then
-      seed=0; [ $set = train2 ] && seed=1000
-      $PY -m lerobot_dcoda.cli.main record --task $t --num-episodes 6 --seed $seed --repo-id local/${set}_$t --root "$DATA/${set}_$t"
-    fi
-    ids+=("local/${set}_$t"); roots+=("$DATA/${set}_$t")
-  done
-done
+source tools/bundled_data.sh  # records what is missing; sets ids, roots
 common=(--repo-ids "${ids[@]}" --roots "${roots[@]}" --cache-dir "$OUT/cache" --resume)
 # 1. the autoencoder (both variants share it)
 $PY -m lerobot_dcoda.cli.main train-model "${common[@]}" --output-dir "$OUT/autoencoder" \

@@ -92,8 +92,7 @@ class WristAutoencoder(ModelMixin, ConfigMixin):
         """A copy with ``extra_blocks`` more residual blocks per decoder stage, each starting as the identity
         (zeroed last convolution), so the copy decodes exactly like this model until it is trained: more decoder
         capacity for a refinement that keeps the encoder, hence the latent space, untouched."""
-        cfg = dict(self.config)
-        cfg = {k: v for k, v in cfg.items() if not k.startswith("_")}
+        cfg = {k: v for k, v in self.config.items() if not k.startswith("_")}
         cfg["decoder_layers_per_block"] = self._decoder_layers + extra_blocks
         new = type(self)(**cfg)
         new.encoder.load_state_dict(self.encoder.state_dict())

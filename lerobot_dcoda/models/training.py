@@ -110,9 +110,7 @@ def train_autoencoder(
     train_idx = np.flatnonzero(~frames.holdout)
     val_idx = np.flatnonzero(frames.holdout)[:: max(1, int(frames.holdout.sum()) // 64)][:64]
     decoder_only = cfg.autoencoder_train == "decoder"
-    if decoder_only:
-        if init is None:
-            raise ValueError("--autoencoder-train decoder refines a trained model's decoder: give --init")
+    if decoder_only:  # train_model checked that there is an init to refine
         if cfg.decoder_extra_blocks > 0:
             ae = ae.grown_decoder(cfg.decoder_extra_blocks).train()
         for p in ae.encoder.parameters():
