@@ -100,14 +100,14 @@ REFINEMENT = "## Decoder refinement (encoder frozen)"
 def _bundle_refinement(root: Path, variants: list[str]) -> None:
     """Swap in the refined decoder; the denoisers are bit-identical to the bundled ones (the run checks their
     latent space is unchanged), so TRAINING.md keeps their record and gains the refinement's."""
-    for variant in variants:
-        model = SynthesisModel.from_pretrained(root / variant)
+    models = {v: SynthesisModel.from_pretrained(root / v) for v in variants}
+    for variant, model in models.items():
         dst = BUNDLED_DIR / variant
         shutil.rmtree(dst)
         model.save_pretrained(dst, half=True)
     records = [json.loads(line) for line in (root / "dcoda" / "train_log.jsonl").read_text().splitlines()]
     vals = [r for r in records if r["stage"] == "autoencoder" and "val_psnr" in r]
-    cfg = SynthesisModel.from_pretrained(root / "dcoda").info.training["autoencoder_refinement"]["config"]
+    cfg = models["dcoda"].info.training["autoencoder_refinement"]["config"]
     text = (BUNDLED_DIR / "TRAINING.md").read_text()
     text = text.split(REFINEMENT)[0].rstrip("\n")
     text = "\n".join(line for line in text.splitlines() if not line.startswith("Total: "))
