@@ -190,6 +190,9 @@ class TrainModelConfig:
     # With --autoencoder-train decoder: residual blocks added to each decoder stage first (starting as the
     # identity, so training starts from the init's reconstructions); decoding costs a little more per block.
     decoder_extra_blocks: int = 0
+    # Draw autoencoder training frames so that every dataset weighs the same, however many frames it has
+    # (multi-task training: a task with short episodes is otherwise reconstructed worse).
+    balance_datasets: bool = False
     autoencoder_batch_size: int = 32
     autoencoder_crop: int = 64
     autoencoder_lr: float = 1e-3

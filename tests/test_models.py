@@ -269,6 +269,25 @@ def test_refining_the_decoder_keeps_the_latent_space_and_the_denoisers(lift_ball
     assert ref.autoencoder.config.scaling_factor == base.autoencoder.config.scaling_factor
     assert ref.info.residual_scale == base.info.residual_scale and ref.info.variant == "dcoda"
     assert ref.info.training["autoencoder_refinement"]["config"]["autoencoder_train"] == "decoder"
+    assert len(ref.info.training["autoencoder_refinements"]) == 1
+
+    # a refinement of the refinement (growing the decoder again) keeps the first record; a model given
+    # that autoencoder (the dmd bundle's route) inherits the history instead of recording its own run
+    again = _train(
+        lift_ball_dataset, tmp_path / "dec2", "--init", str(out), "--autoencoder-train", "decoder",
+        "--autoencoder-steps", "10", "--denoiser-steps", "0", "--decoder-extra-blocks", "1",
+        "--balance-datasets", "true",
+    )  # fmt: skip
+    twice = SynthesisModel.from_pretrained(again)
+    history = twice.info.training["autoencoder_refinements"]
+    assert [h["config"]["balance_datasets"] for h in history] == [False, True]
+    assert history[0] == ref.info.training["autoencoder_refinements"][0]
+    assert twice.autoencoder.config.decoder_layers_per_block == 4
+    given = _train(
+        lift_ball_dataset, tmp_path / "given", "--init", str(tiny_model), "--autoencoder", str(again),
+        "--denoiser-steps", "0",
+    )  # fmt: skip
+    assert SynthesisModel.from_pretrained(given).info.training["autoencoder_refinements"] == history
 
     frames = load_frames([(lift_ball_dataset.repo_id, lift_ball_dataset.root)], holdout_episodes=1)
     imgs = torch.from_numpy(frames.rgb["left"][::4])
@@ -306,3 +325,13 @@ def test_a_grown_decoder_starts_as_the_decoder_it_grew_from():
         from lerobot_dcoda.models.training import train_model
 
         train_model(TrainModelConfig(repo_id="local/x", decoder_extra_blocks=1))
+
+
+def test_balanced_weights_draw_every_dataset_equally():
+    from lerobot_dcoda.models.data import balanced_weights
+
+    dataset = np.array([0] * 10 + [1] * 30 + [2] * 5)
+    w = balanced_weights(dataset)
+    assert w.sum() == pytest.approx(1.0)
+    for d in range(3):
+        assert w[dataset == d].sum() == pytest.approx(1 / 3)

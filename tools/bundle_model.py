@@ -94,12 +94,23 @@ def main() -> None:
     print("\n".join(lines))
 
 
-REFINEMENT = "## Decoder refinement (encoder frozen)"
+REFINEMENT = "## Decoder refinements (encoder frozen)"
+
+
+def _wall_sec(records: list[dict]) -> float:
+    """Training seconds over every segment of a resumed run: each restart's log counts ``sec`` from zero."""
+    total, last = 0.0, 0.0
+    for r in records:
+        if r["sec"] < last:  # a restart: the previous segment ended at ``last``
+            total += last
+        last = r["sec"]
+    return total + last
 
 
 def _bundle_refinement(root: Path, variants: list[str]) -> None:
     """Swap in the refined decoder; the denoisers are bit-identical to the bundled ones (the run checks their
-    latent space is unchanged), so TRAINING.md keeps their record and gains the refinement's."""
+    latent space is unchanged), so TRAINING.md keeps their record and gains one paragraph per refinement (a
+    refinement of the bundled model is refinement n + 1 of its history; earlier paragraphs stay)."""
     models = {v: SynthesisModel.from_pretrained(root / v) for v in variants}
     for variant, model in models.items():
         dst = BUNDLED_DIR / variant
@@ -107,22 +118,32 @@ def _bundle_refinement(root: Path, variants: list[str]) -> None:
         model.save_pretrained(dst, half=True)
     records = [json.loads(line) for line in (root / "dcoda" / "train_log.jsonl").read_text().splitlines()]
     vals = [r for r in records if r["stage"] == "autoencoder" and "val_psnr" in r]
-    cfg = models["dcoda"].info.training["autoencoder_refinement"]["config"]
+    training = models["dcoda"].info.training
+    n = len(training.get("autoencoder_refinements", [training["autoencoder_refinement"]]))
+    cfg = training["autoencoder_refinement"]["config"]
     text = (BUNDLED_DIR / "TRAINING.md").read_text()
-    text = text.split(REFINEMENT)[0].rstrip("\n")
-    text = "\n".join(line for line in text.splitlines() if not line.startswith("Total: "))
+    head, _, section = text.partition(REFINEMENT)
+    keep = [
+        p for p in section.strip().split("\n\n") if p.startswith("Refinement ") and int(p.split()[1].rstrip(":")) < n
+    ]
     total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
     if total > LIMIT_MB * 1e6:
         raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
-    text += (
-        f"\n\n{REFINEMENT}\n\n"
-        f"From `tools/refine_bundled_decoder.sh`: the shared autoencoder's decoder trained further on the same "
-        f"14 datasets with the encoder frozen (latents bit-identical, so both denoisers are kept unchanged): "
-        f"{cfg.get('decoder_extra_blocks', 0)} residual block(s) added per decoder stage (identity at the start), "
-        f"{vals[-1]['step']} steps, batch {cfg['autoencoder_batch_size']}, {cfg['autoencoder_crop']}px crops, "
-        f"lr {cfg['autoencoder_lr']:g} (cosine), {vals[-1]['sec'] / 60:.0f} min wall. Held-out reconstruction "
-        f"(median PSNR of the validation frames): {vals[0]['val_psnr']:.3f} dB before, "
-        f"{vals[-1]['val_psnr']:.3f} dB after.\n\nTotal: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).\n"
+    balance = ", frames drawn evenly across the datasets" if cfg.get("balance_datasets") else ""
+    keep.append(
+        f"Refinement {n}: from `tools/refine_bundled_decoder.sh`, the shared autoencoder's decoder trained further "
+        f"on the same 14 datasets with the encoder frozen (latents bit-identical, so both denoisers are kept "
+        f"unchanged): {cfg.get('decoder_extra_blocks', 0)} residual block(s) added per decoder stage (identity at "
+        f"the start), {vals[-1]['step']} steps, batch {cfg['autoencoder_batch_size']}, "
+        f"{cfg['autoencoder_crop']}px crops{balance}, lr {cfg['autoencoder_lr']:g} (cosine), "
+        f"{_wall_sec(vals) / 60:.0f} min wall. Held-out reconstruction (median PSNR of the validation frames): "
+        f"{vals[0]['val_psnr']:.3f} dB before, {vals[-1]['val_psnr']:.3f} dB after."
+    )
+    text = (
+        head.rstrip("\n")
+        + f"\n\n{REFINEMENT}\n\n"
+        + "\n\n".join(keep)
+        + f"\n\nTotal: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).\n"
     )
     (BUNDLED_DIR / "TRAINING.md").write_text(text)
     print(text)

@@ -39,6 +39,7 @@ class WristFrames:
     masks: dict[str, np.ndarray]  # arm -> bool (N, H, W) gripper mask (fixed wrist mount)
     episode: np.ndarray  # (N,) global episode id (unique across datasets)
     holdout: np.ndarray  # (N,) bool: frame of a held-out episode
+    dataset: np.ndarray  # (N,) index into ``sources``: which dataset the frame came from
     intrinsics: dict[str, dict[str, float]]
     robot_types: list[str] = field(default_factory=list)
     sources: list[dict] = field(default_factory=list)
@@ -71,7 +72,7 @@ def load_frames(
     depth: dict[str, list] = {a: [] for a in ARMS}
     cam: dict[str, list] = {a: [] for a in ARMS}
     masks: dict[str, list] = {a: [] for a in ARMS}
-    episode, holdout = [], []
+    episode, holdout, dataset = [], [], []
     have_depth = True
     intrinsics: dict[str, dict[str, float]] = {}
     robot_types, sources = [], []
@@ -127,6 +128,7 @@ def load_frames(
                 intrinsics[a] = dict(arm_p.wrist_camera.intrinsics)
             episode.append(np.full(len(ep), next_ep))
             holdout.append(np.full(len(ep), j >= n_train))
+            dataset.append(np.full(len(ep), len(sources) - 1))
             next_ep += 1
     if not episode:
         raise NotEnoughDataError("no usable episodes in the given datasets")
@@ -137,10 +139,19 @@ def load_frames(
         masks={a: np.concatenate(masks[a]) for a in ARMS},
         episode=np.concatenate(episode),
         holdout=np.concatenate(holdout),
+        dataset=np.concatenate(dataset),
         intrinsics=intrinsics,
         robot_types=robot_types,
         sources=sources,
     )
+
+
+def balanced_weights(dataset: np.ndarray) -> np.ndarray:
+    """Draw probabilities for frames of datasets ``dataset`` (one id per frame) under which every dataset is
+    drawn equally often, whatever its length: uniform draws favour tasks with long episodes."""
+    counts = np.bincount(dataset)
+    w = 1.0 / counts[dataset]
+    return w / w.sum()
 
 
 def sample_pairs(

@@ -29,7 +29,7 @@ from ..configs import TrainModelConfig
 from ..synthesis.base import ARMS
 from ..synthesis.metrics import psnr as _psnr
 from .autoencoder import WristAutoencoder
-from .data import NotEnoughDataError, PairSet, build_pairs, load_frames
+from .data import NotEnoughDataError, PairSet, balanced_weights, build_pairs, load_frames
 from .denoiser import DCodaDenoiser, pose_features
 from .pipeline import ModelInfo, SynthesisModel, resolve_model_path, training_scheduler
 
@@ -108,6 +108,7 @@ def train_autoencoder(
         image_size=h, latent_channels=cfg.latent_channels, block_out_channels=tuple(cfg.autoencoder_channels)
     )
     train_idx = np.flatnonzero(~frames.holdout)
+    weights = balanced_weights(frames.dataset[train_idx]) if cfg.balance_datasets else None
     val_idx = np.flatnonzero(frames.holdout)[:: max(1, int(frames.holdout.sum()) // 64)][:64]
     decoder_only = cfg.autoencoder_train == "decoder"
     if decoder_only:  # train_model checked that there is an init to refine
@@ -148,7 +149,7 @@ def train_autoencoder(
         val = _ae_validation(model, ema, frames, val_idx, out / "samples" / "autoencoder_000000.png")
         _log(log, {"stage": "autoencoder", "step": 0, "val_psnr": val, "sec": 0.0})
     while step < total:
-        idx = rng.choice(train_idx, cfg.autoencoder_batch_size)
+        idx = rng.choice(train_idx, cfg.autoencoder_batch_size, p=weights)
         arms = rng.integers(0, len(ARMS), len(idx))
         ys, xs = rng.integers(0, h - crop + 1, len(idx)), rng.integers(0, w - crop + 1, len(idx))
         batch = np.stack(
@@ -422,6 +423,26 @@ def _autoencoder_dir(spec: str) -> Path:
     return resolve_model_path(spec) / "autoencoder"
 
 
+def _past_refinements(training: dict) -> list[dict]:
+    past = training.get("autoencoder_refinements")
+    if past is None:  # models from before the history was kept hold the latest refinement alone
+        past = [training["autoencoder_refinement"]] if "autoencoder_refinement" in training else []
+    return list(past)
+
+
+def _refinement_history(init_training: dict, cfg: TrainModelConfig) -> list[dict]:
+    """Every decoder refinement behind a model's autoencoder, oldest first: a refinement of a refinement keeps
+    the earlier records (the bundled decoder's provenance), and a model given another model's refined
+    autoencoder (``--autoencoder DIR``) inherits that model's history instead of recording its own run."""
+    if cfg.autoencoder:
+        index = _autoencoder_dir(cfg.autoencoder).parent / "model_index.json"
+        if index.is_file():
+            inherited = _past_refinements(json.loads(index.read_text()).get("training", {}))
+            if inherited:
+                return inherited
+    return [*_past_refinements(init_training), {"config": asdict(cfg)}]
+
+
 def _pairs_cache(cfg: TrainModelConfig, ae: WristAutoencoder, out: Path) -> Path:
     """Where the encoded pairs are cached: keyed by the data, the pair recipe and the autoencoder's weights, so
     that runs sharing ``--cache-dir`` (e.g. ``dcoda`` and ``dmd`` on one autoencoder) warp and encode once."""
@@ -507,12 +528,9 @@ def train_model(cfg: TrainModelConfig) -> Path:
         if init is not None and _same_weights(ae.encoder.state_dict(), init_encoder):
             # the latent space is the encoder's: unchanged, the init's denoisers still fit it, so this run's
             # output is a whole model (e.g. the init with a refined decoder), not just an autoencoder
-            info = ModelInfo(
-                **{
-                    **init.info.__dict__,
-                    "training": {**init.info.training, "autoencoder_refinement": {"config": asdict(cfg)}},
-                }
-            )
+            history = _refinement_history(init.info.training, cfg)
+            training = {**init.info.training, "autoencoder_refinement": history[-1], "autoencoder_refinements": history}
+            info = ModelInfo(**{**init.info.__dict__, "training": training})
             if accelerator.is_main_process:
                 SynthesisModel(info, ae.cpu(), init.denoisers, init.scheduler).save_pretrained(out)
             accelerator.wait_for_everyone()
