@@ -189,6 +189,8 @@ def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path):
     _train(lift_ball_dataset, out, *common, "--denoiser-steps", "60", "--resume")
     steps = [r["step"] for r in _log(out) if r["stage"] == "denoiser_dmd" and "train_loss" in r]
     assert steps == [10, 20, 30, 40, 50, 60]  # 40 steps, then 20 more: not restarted from 0
+    secs = [r["sec"] for r in _log(out) if r["stage"] == "denoiser_dmd" and "sec" in r]
+    assert len(secs) == 2 and secs[1] > secs[0]  # the log's training time adds up over the restart
     syn = make_synthesizer("dmd", model=str(out))
     assert syn.evals_per_pair == 6
     res = syn(_batch(lift_ball_dataset, n=2))

@@ -81,8 +81,8 @@ def main() -> None:
             s = _summary(run / "train_log.jsonl").get(stage, {})
             if s:
                 lines.append(
-                    f"- {stage}: {s.get('steps')} steps, {s.get('sec', 0) / 60:.0f} min wall (this run; "
-                    f"resumed runs count from their restart), "
+                    f"- {stage}: {s.get('steps')} steps, {s.get('sec', 0) / 60:.0f} min of training "
+                    f"(summed over --resume restarts), "
                     + ", ".join(f"{k} {v:.3f}" for k, v in s.items() if k not in ("steps", "sec"))
                 )
         lines.append("")
@@ -95,16 +95,6 @@ def main() -> None:
 
 
 REFINEMENT = "## Decoder refinements (encoder frozen)"
-
-
-def _wall_sec(records: list[dict]) -> float:
-    """Training seconds over every segment of a resumed run: each restart's log counts ``sec`` from zero."""
-    total, last = 0.0, 0.0
-    for r in records:
-        if r["sec"] < last:  # a restart: the previous segment ended at ``last``
-            total += last
-        last = r["sec"]
-    return total + last
 
 
 def _bundle_refinement(root: Path, variants: list[str]) -> None:
@@ -136,7 +126,7 @@ def _bundle_refinement(root: Path, variants: list[str]) -> None:
         f"unchanged): {cfg.get('decoder_extra_blocks', 0)} residual block(s) added per decoder stage (identity at "
         f"the start), {vals[-1]['step']} steps, batch {cfg['autoencoder_batch_size']}, "
         f"{cfg['autoencoder_crop']}px crops{balance}, lr {cfg['autoencoder_lr']:g} (cosine), "
-        f"{_wall_sec(vals) / 60:.0f} min wall. Held-out reconstruction (median PSNR of the validation frames): "
+        f"{vals[-1]['sec'] / 60:.0f} min of training. Held-out reconstruction (median PSNR of the validation frames): "
         f"{vals[0]['val_psnr']:.3f} dB before, {vals[-1]['val_psnr']:.3f} dB after."
     )
     text = (

@@ -120,9 +120,10 @@ def train_autoencoder(
     opt = torch.optim.AdamW(trained, lr=cfg.autoencoder_lr, weight_decay=0.0)
     ema = EMAModel(ae.parameters(), decay=cfg.ema_decay)
     ck = _Checkpointer(out, "autoencoder")
-    step = 0
+    step, done_sec = 0, 0.0
     if cfg.resume and ck.exists():
         st = ck.load()
+        done_sec = st["extra"].get("sec", 0.0)
         ae.load_state_dict(st["modules"]["autoencoder"])
         opt.load_state_dict(st["opt"])
         ema.load_state_dict(st["ema"]["autoencoder"])
@@ -142,7 +143,7 @@ def train_autoencoder(
     crop = min(cfg.autoencoder_crop, h, w)
     log = out / "train_log.jsonl"
     bar = tqdm(total=total, initial=step, desc="autoencoder", disable=not cfg.progress)
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() - done_sec  # log seconds of training, summed over --resume restarts
     meter = _LossMeter(bar, log, "autoencoder", cfg.log_every, main)
     if init is not None and step == 0 and main:  # a fine-tune's starting point, for the before / after figure
         model = accelerator.unwrap_model(ae)
@@ -184,7 +185,7 @@ def train_autoencoder(
                     "sec": time.perf_counter() - t0,
                 },
             )
-            ck.save(step, {"autoencoder": model}, opt, {"autoencoder": ema}, {})
+            ck.save(step, {"autoencoder": model}, opt, {"autoencoder": ema}, {"sec": time.perf_counter() - t0})
     accelerator.wait_for_everyone()
     bar.close()
     model = accelerator.unwrap_model(ae)
@@ -258,7 +259,7 @@ def train_denoisers(
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=0.0)
     emas = {k: EMAModel(d.parameters(), decay=cfg.ema_decay) for k, d in dens.items()}
     ck = _Checkpointer(out, f"denoiser_{cfg.variant}")
-    step = 0
+    step, done_sec = 0, 0.0
     if cfg.resume and ck.exists():
         st = ck.load()
         for k, d in dens.items():
@@ -267,6 +268,7 @@ def train_denoisers(
         opt.load_state_dict(st["opt"])
         torch.set_rng_state(st["torch_rng"])
         step = st["step"]
+        done_sec = st["extra"].get("sec", 0.0)
         logger.info("denoiser: resumed at step %d", step)
     prepared = accelerator.prepare(*dens.values(), opt)
     dens = dict(zip(keys, prepared[:-1], strict=True))
@@ -324,7 +326,7 @@ def train_denoisers(
     if step == 0 and main:
         _log(log, {"stage": f"denoiser_{cfg.variant}", "step": 0, "fixed_loss": fixed_loss()})
     bar = tqdm(total=total, initial=step, desc=f"denoiser ({cfg.variant})", disable=not cfg.progress)
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() - done_sec  # log seconds of training, summed over --resume restarts
     meter = _LossMeter(bar, log, f"denoiser_{cfg.variant}", cfg.log_every, main)
     while step < total:
         idx = train_idx[torch.randint(len(train_idx), (cfg.batch_size,), generator=gen)]
@@ -374,7 +376,7 @@ def train_denoisers(
                     "sec": time.perf_counter() - t0,
                 },
             )
-            ck.save(step, plain, opt, emas, {})
+            ck.save(step, plain, opt, emas, {"sec": time.perf_counter() - t0})
     accelerator.wait_for_everyone()
     bar.close()
     plain = {k: accelerator.unwrap_model(d) for k, d in dens.items()}
