@@ -186,11 +186,18 @@ def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path):
     common = ["--variant", "dmd", "--autoencoder", str(tiny_model), "--cache-dir", str(tiny_model / "cache")]
     _train(lift_ball_dataset, out, *common, "--denoiser-steps", "40")
     assert (out / "denoiser_left").is_dir() and (out / "denoiser_right").is_dir()
+    # the checkpoint carries the training seconds so far; a resume continues that count (not a timing: a
+    # known count is planted, and the resumed log must start from it)
+    state = out / "checkpoints" / "denoiser_dmd" / "state.pt"
+    ck = torch.load(state, weights_only=False)
+    assert ck["extra"]["sec"] == [r["sec"] for r in _log(out) if "sec" in r][-1]
+    ck["extra"]["sec"] = 1e6
+    torch.save(ck, state)
     _train(lift_ball_dataset, out, *common, "--denoiser-steps", "60", "--resume")
     steps = [r["step"] for r in _log(out) if r["stage"] == "denoiser_dmd" and "train_loss" in r]
     assert steps == [10, 20, 30, 40, 50, 60]  # 40 steps, then 20 more: not restarted from 0
     secs = [r["sec"] for r in _log(out) if r["stage"] == "denoiser_dmd" and "sec" in r]
-    assert len(secs) == 2 and secs[1] > secs[0]  # the log's training time adds up over the restart
+    assert len(secs) == 2 and secs[1] > secs[0] and secs[1] >= 1e6  # the log's count adds up over the restart
     syn = make_synthesizer("dmd", model=str(out))
     assert syn.evals_per_pair == 6
     res = syn(_batch(lift_ball_dataset, n=2))

@@ -109,7 +109,7 @@ def _bundle_refinement(root: Path, variants: list[str]) -> None:
     records = [json.loads(line) for line in (root / "dcoda" / "train_log.jsonl").read_text().splitlines()]
     vals = [r for r in records if r["stage"] == "autoencoder" and "val_psnr" in r]
     training = models["dcoda"].info.training
-    n = len(training.get("autoencoder_refinements", [training["autoencoder_refinement"]]))
+    n = len(training["autoencoder_refinements"])  # this refinement is the n-th of the model's history
     cfg = training["autoencoder_refinement"]["config"]
     text = (BUNDLED_DIR / "TRAINING.md").read_text()
     head, _, section = text.partition(REFINEMENT)

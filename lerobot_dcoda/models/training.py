@@ -175,17 +175,9 @@ def train_autoencoder(
         if (step % cfg.save_every == 0 or step == total) and main:
             model = accelerator.unwrap_model(ae)
             val = _ae_validation(model, ema, frames, val_idx, out / "samples" / f"autoencoder_{step:06d}.png")
-            _log(
-                log,
-                {
-                    "stage": "autoencoder",
-                    "step": step,
-                    "loss": loss.item(),
-                    "val_psnr": val,
-                    "sec": time.perf_counter() - t0,
-                },
-            )
-            ck.save(step, {"autoencoder": model}, opt, {"autoencoder": ema}, {"sec": time.perf_counter() - t0})
+            sec = time.perf_counter() - t0  # logged and checkpointed alike, so a resume continues the count
+            _log(log, {"stage": "autoencoder", "step": step, "loss": loss.item(), "val_psnr": val, "sec": sec})
+            ck.save(step, {"autoencoder": model}, opt, {"autoencoder": ema}, {"sec": sec})
     accelerator.wait_for_everyone()
     bar.close()
     model = accelerator.unwrap_model(ae)
@@ -365,6 +357,7 @@ def train_denoisers(
             val = _denoiser_validation(
                 cfg, plain, emas, ae, pairs, val_idx, out / "samples" / f"denoiser_{cfg.variant}_{step:06d}.png"
             )
+            sec = time.perf_counter() - t0  # logged and checkpointed alike, so a resume continues the count
             _log(
                 log,
                 {
@@ -373,10 +366,10 @@ def train_denoisers(
                     "loss": loss.item(),
                     "fixed_loss": fixed_loss(),
                     **val,
-                    "sec": time.perf_counter() - t0,
+                    "sec": sec,
                 },
             )
-            ck.save(step, plain, opt, emas, {"sec": time.perf_counter() - t0})
+            ck.save(step, plain, opt, emas, {"sec": sec})
     accelerator.wait_for_everyone()
     bar.close()
     plain = {k: accelerator.unwrap_model(d) for k, d in dens.items()}
