@@ -28,7 +28,13 @@ plus the held object on contact-rich frames, ``synthesis.masks.held_object_masks
 learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones, on RGB-D frames with hybrid
 gripper masks plus held-object masks: ``augment``'s default on this rig), ``dcoda_full`` / ``dcoda_1step``
 (``dcoda`` re-synthesising observed pixels too / with one DDIM step), ``dcoda_noheld`` (``dcoda`` with the
-fixed-mount masks alone: augment's default before 2026-12-16).
+fixed-mount masks alone: augment's default before 2026-12-16), ``dcoda_nomotion`` (``dcoda`` without the other
+arm's motion: what the network's cross-arm attention alone buys over ``dmd``). ``warp_kinmotion``
+(``warp_hybridmask`` plus the other arm moved by its relabelled joints, found by the robot model's link capsules,
+``synthesis.scene_motion``: what augment's ``--scene-motion auto`` gives warp and dcoda on any RGB-D rig whose
+model has capsules); ``dcoda`` gets the same motion, ``dmd`` is handed it and ignores it (per arm: it does not
+know the other arm's perturbation). ``scene_motion`` in ``sec_per_pair``: the labels' cost, included in the
+times of the variants that use them.
 ``contact_mask_iou``: on contact-rich rows, each mask kind against what truly stays put
 in the view (the gripper and the held object, from the simulator's segmentation); ``mask_iou``: the same
 on every row. ``warp_hybridmask`` (and the learned variants): the rendered gripper on contactless rows, plus
@@ -70,6 +76,9 @@ VARIANTS = {
     "warp_heldmask": ("warp", {}),  # rendered gripper + held object
     "warp_mountheld": ("warp", {}),  # fixed-mount estimate + held object (a real dataset of another rig)
     "warp_hybridmask": ("warp", {}),  # rendered gripper; + fixed-mount estimate + held object on contact rows
+    # + the other arm moved by its relabelled joints, located by the robot model's link capsules (no simulator
+    # segmentation): augment's warp on this rig (--scene-motion auto)
+    "warp_kinmotion": ("warp", {}),
 }
 # The learned models see what `augment` gives them on this rig: RGB-D frames, the hybrid gripper masks and the
 # held-object masks (auto); their ablations change one thing each. `dcoda_noheld`: the fixed-mount masks alone
@@ -81,11 +90,15 @@ HELD_MASK_VARIANTS = {
     "warp_heldmask": "render",
     "warp_mountheld": "mount",
     "warp_hybridmask": "hybrid",
-    **{v: "hybrid" for v in (*LEARNED, "dcoda_full", "dcoda_1step")},
+    "warp_kinmotion": "hybrid",
+    **{v: "hybrid" for v in (*LEARNED, "dcoda_full", "dcoda_1step", "dcoda_nomotion")},
 }
+# Variants handed the other arm's kinematic motion (synthesis.scene_motion), as augment hands it to every
+# synthesizer that uses it; dmd gets it too and ignores it (per-arm, DmdConfig.scene_motion False).
+KIN_MOTION_VARIANTS = {"warp_kinmotion", *LEARNED, "dcoda_full", "dcoda_1step", "dcoda_noheld"}
 EVALS: dict[str, int] = {}
 # The grid's columns (between source and oracle): the baselines and the learned models at augment's defaults.
-GRID_VARIANTS = ("identity", "warp_hybridmask", "dmd", "dcoda")
+GRID_VARIANTS = ("identity", "warp_kinmotion", "dmd", "dcoda")
 
 
 def ensure_dataset(task: str, root: Path, episodes: int, seed: int) -> Path:
@@ -134,6 +147,9 @@ def evaluate_task(
     intr = {a: prof.arm(a).wrist_camera.intrinsics for a in arms}
     held_k = {a: Intrinsics.from_any(intr[a], size, size).scaled_to(size, size).matrix for a in arms}
     eps = [src.read_episode(e) for e in src.episode_indices[:max_episodes]]
+    from lerobot_dcoda.synthesis.scene_motion import KinematicSceneMotion
+
+    scene_motion = KinematicSceneMotion(prof)
     synths = {name: make_synthesizer(kind, **kw) for name, (kind, kw) in VARIANTS.items()}
     for name, syn in synths.items():
         EVALS[name] = int(getattr(syn, "evals_per_pair", 0))
@@ -153,7 +169,7 @@ def evaluate_task(
     for rname in ranges:
         cfg = PerturbConfig(rotation_bound=RANGES[rname])
         scores: dict[str, list[tuple[float, ...]]] = {v: [] for v in VARIANTS}
-        secs: dict[str, list[float]] = {v: [] for v in [*VARIANTS, "oracle", "sim_masks"]}
+        secs: dict[str, list[float]] = {v: [] for v in [*VARIANTS, "oracle", "sim_masks", "scene_motion"]}
         n_pairs = n_contact = n_dropped = 0
         for ep in eps:
             fr = ep.frames
@@ -243,8 +259,18 @@ def evaluate_task(
                     )
                 )
                 ceiling += [psnr(images[a][i], clean.images[a][i]) for a in arms for i in range(len(rows))]
+            t0 = time.perf_counter()
+            kin_labels, kin_motions = scene_motion(
+                depth,
+                intr,
+                {a: rel.source_camera_pose[a][rows] for a in arms},
+                {a: state[rows][:, prof.arm(a).state_indices] for a in arms},
+                {a: rel.state[rows][:, prof.arm(a).state_indices] for a in arms},
+            )
+            secs["scene_motion"].append((time.perf_counter() - t0) / len(rows))
             results = {}
             for name, syn in synths.items():
+                moving = name in KIN_MOTION_VARIANTS and syn.uses_scene_motion
                 batch = SynthesisBatch(
                     dict(images),
                     dict(pert),
@@ -259,11 +285,14 @@ def evaluate_task(
                         if name in HELD_MASK_VARIANTS
                         else fixed
                     ),
+                    part_labels=dict(kin_labels) if moving else None,
+                    part_motions=dict(kin_motions) if moving else None,
                     sim=None if name in MOUNT_MASK_VARIANTS | RENDER_MASK_VARIANTS | set(HELD_MASK_VARIANTS) else ctx,
                 )
                 t0 = time.perf_counter()
                 res = syn(batch)
-                secs[name].append((time.perf_counter() - t0) / len(rows))
+                # the labels' cost belongs to the variants that use them
+                secs[name].append((time.perf_counter() - t0) / len(rows) + (secs["scene_motion"][-1] if moving else 0))
                 results[name] = res
                 for a in arms:
                     for i in range(len(rows)):
@@ -357,6 +386,9 @@ def main() -> None:
         VARIANTS["dcoda_1step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 1})
         # the fixed-mount masks alone (no held object, no render): augment's default before 2026-12-16
         VARIANTS["dcoda_noheld"] = ("dcoda", {"model": args.dcoda_model})
+        # the joint model without the other arm's kinematic motion: what the network's cross-arm attention
+        # alone buys over dmd
+        VARIANTS["dcoda_nomotion"] = ("dcoda", {"model": args.dcoda_model, "scene_motion": False})
 
     if args.variants:
         keep = args.variants.split(",")
@@ -417,7 +449,7 @@ def summary(per_task: dict[str, dict], args: argparse.Namespace) -> dict:
         v: float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][v] for t in per_task])) / 1000
         for v in variants
     }
-    for extra in ("oracle", "sim_masks"):
+    for extra in ("oracle", "sim_masks", "scene_motion"):
         sec[extra] = float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][extra] for t in per_task])) / 1000
     return {
         "what": "median over (frame, arm) vs oracle renders; sources are the recorded (video-compressed) frames",

@@ -113,6 +113,14 @@ class AugmentConfig:
     # (lerobot_dcoda/synthesis/masks.py). On by default: dcoda with them >= dcoda without on all 7 simulated
     # tasks, +2.95 dB on push_block (benchmarks/results/nvs_quality_held.json). --no-held-object-masks: off.
     held_object_masks: bool = True
+    # With wrist depth: both arms move in a D-CODA pair, so each wrist view also sees the OTHER arm move (by its
+    # own relabelled joints). Scene points within 1 cm of the other arm's link capsules (its robot model, posed
+    # by FK) take that link's motion in the depth warp (lerobot_dcoda/synthesis/scene_motion.py): on held-out
+    # lift-ball pairs +2.5 dB for warp, +1.8 for dcoda; 0 where no arm sees the other (nvs_quality.json).
+    # "auto": on when the profile's arm model has link capsules (Menagerie arms do), "kinematic": required,
+    # "none": off. dmd, one independent model per arm, never uses it (it does not know the other arm's
+    # perturbation).
+    scene_motion: str = "auto"
     # Source episodes to augment (default: all); all originals are always written unless augmented_only.
     episodes: list[int] | None = None
     augmented_only: bool = False
@@ -210,6 +218,13 @@ class TrainModelConfig:
     pairs_per_frame: int = 2
     # Share of pairs trained without their depth warp (base = source latent, zero mask): RGB-only datasets.
     depth_dropout: float = 0.15
+    # With depth: warp the training pairs with the other arm moved to its joints at the target frame, as augment's
+    # --scene-motion moves it to its relabelled joints, so that the denoiser trains on the conditioning it samples
+    # with. "kinematic": on (needs link capsules in the robot model); "auto": on for dcoda where possible, off for
+    # dmd (per-arm: augment never gives it the other arm's motion); "none" (default): the static warp, the bundled
+    # models' recipe. Not the default yet: no model trained with it has been benchmarked (building the pairs
+    # takes ~4x longer: ~30 min for the bundled recipe's 12,580 pairs on this CPU).
+    scene_motion: str = "none"
     num_inference_steps: int = 10
     # Encoded training pairs are cached here (default: <output_dir>/cache); share it between runs on one autoencoder.
     cache_dir: str | None = None

@@ -8,6 +8,7 @@ Python API (``DCodaTransform(cfg)(...)``) both call :meth:`DCodaTransform.run`.
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import asdict
 from pathlib import Path
@@ -16,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from .configs import AugmentConfig
+
+logger = logging.getLogger(__name__)
 
 
 def _intrinsics_matrix(value: Any, width: int, height: int) -> np.ndarray:
@@ -39,6 +42,8 @@ def _fill_nonfinite(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
     return out
 
 
+# --scene-motion (configs.AugmentConfig.scene_motion)
+SCENE_MOTION_MODES = ("auto", "kinematic", "none")
 # Fields that say how a run is carried out, not what it computes: kept out of the recorded config so that a
 # resumed, overwritten, pushed or sharded run has the same provenance (and resume fingerprint) as a plain run.
 RUN_CONTROL_FIELDS = ("resume", "overwrite", "push_to_hub", "private", "num_shards", "shard_index", "device")
@@ -158,6 +163,8 @@ class DCodaTransform:
             raise ValueError("--repo-id is required (the source LeRobot dataset)")
         if c.shard_index and not self.sharded:
             raise ValueError(f"--shard-index {c.shard_index} needs --num-shards > 1")
+        if c.scene_motion not in SCENE_MOTION_MODES:
+            raise ValueError(f"--scene-motion must be one of {SCENE_MOTION_MODES}, got {c.scene_motion!r}")
         if self.sharded and c.push_to_hub:
             raise ValueError("a shard is not a finished dataset; push the output of `lerobot-dcoda merge-shards`")
         source = self._open()
@@ -208,10 +215,13 @@ class DCodaTransform:
             mount_masks = gripper_masks_for(
                 profile, h, calib, source.layout.has_depth, c.gripper_masks, contact_aware=True
             )
+        scene = self._scene_motion(profile, synth, source.layout.has_depth)
         state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_invalid": 0}
 
         def augment_episode(ep):
-            return self._augment_episode(ep, source, profile, kin, synth, perturb, contact, env, mount_masks, state)
+            return self._augment_episode(
+                ep, source, profile, kin, synth, perturb, contact, env, mount_masks, state, scene
+            )
 
         result = write_augmented(
             source,
@@ -234,6 +244,29 @@ class DCodaTransform:
 
             push_dataset(self.output_root(), self.output_repo_id(), private=c.private)
         return result, state
+
+    def _scene_motion(self, profile, synth, has_depth: bool):
+        """The other arm's kinematic motion for the warp (``--scene-motion``), or None where it does not apply."""
+        from .robots.profile import ProfileError
+        from .synthesis.scene_motion import KinematicSceneMotion
+
+        mode = self.cfg.scene_motion
+        if mode == "none" or not synth.uses_scene_motion:
+            return None
+        if not has_depth:
+            if mode == "kinematic":
+                raise ValueError(
+                    "--scene-motion kinematic lifts the wrist views with their depth, but the dataset has no wrist "
+                    "depth; drop the flag (auto does nothing without depth)."
+                )
+            return None
+        try:
+            return KinematicSceneMotion(profile)
+        except (ProfileError, ValueError) as e:
+            if mode == "kinematic":
+                raise
+            logger.warning("scene motion off (--scene-motion auto): %s", e)
+            return None
 
     def _model_provenance(self, synth) -> dict[str, Any]:
         """Which model made the images: id, resolved path and content hash (training-free methods: their name)."""
@@ -267,7 +300,7 @@ class DCodaTransform:
         return gym_dcoda.make_env(task, wrist_size=h, front_size=h, depth=True)
 
     # ------------------------------------------------------------- per episode
-    def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, mount_masks, stats):
+    def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, mount_masks, stats, scene=None):
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
@@ -324,12 +357,25 @@ class DCodaTransform:
                             intrinsics=_intrinsics_matrix(intr[a], rgb[a].shape[2], rgb[a].shape[1]),
                         )
                     masks[a] = grip[rows] if held else grip
+            labels = motions = None
+            if scene is not None and depth is not None:  # the other arm moves too (its relabelled joints)
+                joints = {a.name: state[rows][:, a.state_indices] for a in profile.arms}
+                labels, motions = scene(
+                    {a: depth[a][rows] for a in arms},
+                    intr,
+                    {a: rel.source_camera_pose[a][rows] for a in arms},
+                    joints,
+                    {a.name: rel.state[rows][:, a.state_indices] for a in profile.arms},
+                    masks,
+                )
             batch = SynthesisBatch(
                 images={a: rgb[a][rows] for a in arms},
                 perturbations={a: rel.camera_perturbation[a][rows] for a in arms},
                 intrinsics=intr,
                 depth=None if depth is None else {a: depth[a][rows] for a in arms},
                 gripper_masks=masks,
+                part_labels=labels,
+                part_motions=motions,
                 sim=None
                 if env is None
                 else sim_context_from_relabel(env, rel, rows, np.asarray(ep.frames["sim.state"]), profile),

@@ -218,3 +218,42 @@ def test_held_object_masks_change_only_contact_rich_twins(lift_ball_dataset, aug
         diff[bool(r["contact"])].append(float(np.abs(a - b).mean()))
     assert diff[True] and diff[False]
     assert np.median(diff[True]) > 3 * max(np.median(diff[False]), 1e-3), diff
+
+
+def test_scene_motion_moves_the_other_arm_in_the_twins(lift_ball_dataset, augmented, tmp_path):
+    """``--scene-motion auto`` (the default) moves the other arm by its relabelled joints in each warped view;
+    ``none`` warps a static scene: the twins differ, and only where an arm is in the other's view."""
+    cfg, result, _ = augmented
+    assert cfg.scene_motion == "auto"
+    out = tmp_path / "static"
+    args = ["augment", "--repo-id", lift_ball_dataset.repo_id, "--root", lift_ball_dataset.root]
+    args += ["--output-root", str(out), "--synthesizer", "warp", "--episodes", "[0]", "--augmented-only"]
+    assert main([*args, "--scene-motion", "none"]) == 0
+    static = LeRobotDataset("x", root=out, video_backend="pyav")
+    base = LeRobotDataset("y", root=result.root, video_backend="pyav")
+    prov = json.loads((Path(result.root) / "meta" / "dcoda.json").read_text())
+    twin = next(e for e in prov["episodes"] if e.get("augmented") and e["source_episode"] == 0)
+    start = base.meta.episodes[twin["episode_index"]]["dataset_from_index"]
+    changed = []
+    for r in twin["replaced_frames"]:
+        for key in ("observation.images.left_wrist", "observation.images.right_wrist"):
+            a = static[r["frame_index"]][key].numpy()
+            b = base[start + r["frame_index"]][key].numpy()
+            changed.append(float((np.abs(a - b).max(axis=0) > 0.1).mean()))
+    # some views show the other arm (moved: a visible share of the pixels changes), others do not (unchanged)
+    assert max(changed) > 0.02 and min(changed) < 0.01, changed
+    recorded = json.loads((Path(out) / "meta" / "dcoda.json").read_text())["config"]["augment"]
+    assert recorded["scene_motion"] == "none"
+
+
+def test_scene_motion_modes_are_checked(tmp_path, capsys):
+    root = tmp_path / "rgb"
+    from lerobot_dcoda.configs import RecordConfig
+    from lerobot_dcoda.dataset.record import record
+
+    record(RecordConfig(num_episodes=1, repo_id="local/rgb2", root=str(root), depth=False, sim_ground_truth=False))
+    args = ["augment", "--repo-id", "local/rgb2", "--root", str(root), "--output-root", str(tmp_path / "o")]
+    assert main([*args, "--scene-motion", "sideways"]) == 1
+    assert "--scene-motion must be one of" in capsys.readouterr().err
+    assert main([*args, "--scene-motion", "kinematic"]) == 1
+    assert "no wrist depth" in capsys.readouterr().err

@@ -297,6 +297,13 @@ def test_refining_the_decoder_keeps_the_latent_space_and_the_denoisers(lift_ball
         "--denoiser-steps", "0",
     )  # fmt: skip
     assert SynthesisModel.from_pretrained(given).info.training["autoencoder_refinements"] == history
+    # new denoisers trained on the refined autoencoder carry its history too (fine-tune with the AE kept)
+    tuned = _train(
+        lift_ball_dataset, tmp_path / "tuned", "--init", str(again), "--autoencoder-steps", "0",
+        "--denoiser-steps", "5", "--scene-motion", "kinematic",
+    )  # fmt: skip
+    tuned_info = SynthesisModel.from_pretrained(tuned).info.training
+    assert tuned_info["autoencoder_refinements"] == history and tuned_info["pair_scene_motion"] is True
 
     frames = load_frames([(lift_ball_dataset.repo_id, lift_ball_dataset.root)], holdout_episodes=1)
     imgs = torch.from_numpy(frames.rgb["left"][::4])

@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -43,6 +44,8 @@ class WristFrames:
     intrinsics: dict[str, dict[str, float]]
     robot_types: list[str] = field(default_factory=list)
     sources: list[dict] = field(default_factory=list)
+    joints: dict[str, np.ndarray] | None = None  # arm -> (N, n) recorded joints (profile order)
+    profile: Any = None  # the RobotProfile of every dataset (None when they differ)
 
     def __len__(self) -> int:
         return len(self.episode)
@@ -72,6 +75,8 @@ def load_frames(
     depth: dict[str, list] = {a: [] for a in ARMS}
     cam: dict[str, list] = {a: [] for a in ARMS}
     masks: dict[str, list] = {a: [] for a in ARMS}
+    joints: dict[str, list] = {a: [] for a in ARMS}
+    profiles: dict[str, Any] = {}
     episode, holdout, dataset = [], [], []
     have_depth = True
     intrinsics: dict[str, dict[str, float]] = {}
@@ -82,6 +87,7 @@ def load_frames(
         src = open_source(repo_id, root)
         profile = profile_for_robot_type(src.robot_type, override=robot_profile)
         kin = BimanualKinematics(profile)
+        profiles[profile.name] = profile
         eps = list(src.episode_indices)[:max_episodes]
         n_train = len(eps) - holdout_episodes
         if n_train < min_train_episodes:
@@ -119,6 +125,7 @@ def load_frames(
                     d = ep.left_depth if a == "left" else ep.right_depth
                     depth[a].append(np.asarray(d, np.float32).reshape(len(ep), h, w))
                 arm_p = profile.arm(a)
+                joints[a].append(st[:, arm_p.state_indices])
                 opening = None if arm_p.gripper_state_index is None else st[:, arm_p.gripper_state_index]
                 if mount is not None:
                     d = (ep.left_depth if a == "left" else ep.right_depth) if src.layout.has_depth else None
@@ -143,6 +150,8 @@ def load_frames(
         intrinsics=intrinsics,
         robot_types=robot_types,
         sources=sources,
+        joints={a: np.concatenate(joints[a]) for a in ARMS},
+        profile=next(iter(profiles.values())) if len(profiles) == 1 else None,
     )
 
 
@@ -183,8 +192,19 @@ def relative_poses(frames: WristFrames, src: np.ndarray, tgt: np.ndarray) -> np.
     return np.stack(out, axis=1)
 
 
-def warp_pairs(frames: WristFrames, src: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each source warped to its target pose: ``uint8 (P, A, H, W, 3)`` images, ``bool (P, A, H, W)`` valid."""
+def warp_pairs(
+    frames: WristFrames,
+    src: np.ndarray,
+    delta: np.ndarray,
+    tgt: np.ndarray | None = None,
+    scene: Any = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each source warped to its target pose: ``uint8 (P, A, H, W, 3)`` images, ``bool (P, A, H, W)`` valid.
+
+    ``scene`` (a :class:`~lerobot_dcoda.synthesis.scene_motion.KinematicSceneMotion`, with ``tgt``): the other
+    arm is moved to where its joints are at the target frame, as augment moves it to its relabelled joints, so
+    the denoiser trains on the conditioning it samples with.
+    """
     from ..synthesis.base import Intrinsics
     from ..synthesis.warp import WarpConfig, warp_view
 
@@ -193,10 +213,30 @@ def warp_pairs(frames: WristFrames, src: np.ndarray, delta: np.ndarray) -> tuple
     cfg = WarpConfig(target_depth=False)
     images = np.empty((len(src), len(ARMS), h, w, 3), np.uint8)
     valid = np.empty((len(src), len(ARMS), h, w), bool)
+    labels = motions = None
+    if scene is not None:
+        assert tgt is not None and frames.joints is not None
+        labels, motions = scene(
+            {a: frames.depth[a][src] for a in ARMS},
+            frames.intrinsics,
+            {a: frames.camera[a][src] for a in ARMS},
+            {a: frames.joints[a][src] for a in ARMS},
+            {a: frames.joints[a][tgt] for a in ARMS},
+            {a: frames.masks[a][src] for a in ARMS},
+        )
     for j, a in enumerate(ARMS):
         k = Intrinsics.from_any(frames.intrinsics[a], w, h).scaled_to(w, h)
         for i, s in enumerate(src):
-            out = warp_view(frames.rgb[a][s], frames.depth[a][s], delta[i, j], k, frames.masks[a][s], cfg)
+            out = warp_view(
+                frames.rgb[a][s],
+                frames.depth[a][s],
+                delta[i, j],
+                k,
+                frames.masks[a][s],
+                cfg,
+                None if labels is None else labels[a][i],
+                None if motions is None else motions[a][i],
+            )
             images[i, j], valid[i, j] = out.image, out.valid
     return images, valid
 
@@ -240,8 +280,13 @@ def build_pairs(
     pairs_per_frame: int = 2,
     seed: int = 0,
     progress: bool = True,
+    scene_motion: bool = False,
 ) -> PairSet:
-    """Sample pairs, warp (with depth) and encode everything once: the denoiser then trains on latents only."""
+    """Sample pairs, warp (with depth) and encode everything once: the denoiser then trains on latents only.
+
+    ``scene_motion``: warp with the other arm moved by its own joints' change (``frames.profile``'s link
+    capsules, :mod:`lerobot_dcoda.synthesis.scene_motion`), matching augment's ``--scene-motion``.
+    """
     from tqdm import tqdm
 
     rng = np.random.default_rng(seed)
@@ -251,11 +296,18 @@ def build_pairs(
     pose = relative_poses(frames, src, tgt)
     lat = torch.stack([autoencoder.encode_images(torch.from_numpy(frames.rgb[a])) for a in ARMS], dim=1).half()
     warp = valid = None
+    scene = None
+    if scene_motion and frames.depth is not None:
+        from ..synthesis.scene_motion import KinematicSceneMotion
+
+        if frames.profile is None:
+            raise ValueError("scene motion in training pairs needs one robot profile for every dataset")
+        scene = KinematicSceneMotion(frames.profile)
     if frames.depth is not None:
         chunk = 256
         wl, vl = [], []
         for i in tqdm(range(0, len(src), chunk), desc="warping + encoding pairs", disable=not progress):
-            img, val = warp_pairs(frames, src[i : i + chunk], pose[i : i + chunk])
+            img, val = warp_pairs(frames, src[i : i + chunk], pose[i : i + chunk], tgt[i : i + chunk], scene)
             z = autoencoder.encode_images(torch.from_numpy(img.reshape(-1, *img.shape[2:])))
             wl.append(z.reshape(img.shape[0], len(ARMS), *z.shape[1:]).half())
             vl.append(mask_to_latent(val, autoencoder.downsample_factor).half())

@@ -438,7 +438,45 @@ def _refinement_history(init_training: dict, cfg: TrainModelConfig) -> list[dict
     return [*_past_refinements(init_training), {"config": asdict(cfg)}]
 
 
-def _pairs_cache(cfg: TrainModelConfig, ae: WristAutoencoder, out: Path) -> Path:
+def _kept_refinements(cfg: TrainModelConfig, init: SynthesisModel | None) -> list[dict]:
+    """The refinement history of an autoencoder this run uses as it is (``--autoencoder DIR``, or ``--init`` with
+    ``--autoencoder-steps 0``): new denoisers trained on a refined autoencoder carry its provenance."""
+    if cfg.autoencoder:
+        index = _autoencoder_dir(cfg.autoencoder).parent / "model_index.json"
+        return _past_refinements(json.loads(index.read_text()).get("training", {})) if index.is_file() else []
+    if init is not None and cfg.autoencoder_steps <= 0:
+        return _past_refinements(init.info.training)
+    return []
+
+
+def _pair_scene_motion(cfg: TrainModelConfig, frames) -> bool:
+    """Whether the training pairs' warp moves the other arm (``--scene-motion``, resolved for this run)."""
+    from ..robots.profile import ProfileError
+    from ..synthesis.scene_motion import KinematicSceneMotion
+
+    modes = ("auto", "kinematic", "none")
+    if cfg.scene_motion not in modes:
+        raise ValueError(f"--scene-motion must be one of {modes}, got {cfg.scene_motion!r}")
+    if cfg.scene_motion == "none" or (cfg.scene_motion == "auto" and cfg.variant == "dmd"):
+        return False
+    problem = None
+    if frames.depth is None:
+        problem = "the datasets have no wrist depth"
+    elif frames.profile is None:
+        problem = "the datasets use different robot profiles"
+    else:
+        try:
+            KinematicSceneMotion(frames.profile)
+        except (ProfileError, ValueError) as e:
+            problem = str(e)
+    if problem is None:
+        return True
+    if cfg.scene_motion == "kinematic":
+        raise ValueError(f"--scene-motion kinematic: {problem}; use --scene-motion auto or none")
+    return False
+
+
+def _pairs_cache(cfg: TrainModelConfig, ae: WristAutoencoder, out: Path, scene_motion: bool = False) -> Path:
     """Where the encoded pairs are cached: keyed by the data, the pair recipe and the autoencoder's weights, so
     that runs sharing ``--cache-dir`` (e.g. ``dcoda`` and ``dmd`` on one autoencoder) warp and encode once."""
     import hashlib
@@ -453,6 +491,7 @@ def _pairs_cache(cfg: TrainModelConfig, ae: WristAutoencoder, out: Path) -> Path
                 cfg.seed,
                 cfg.holdout_episodes,
                 cfg.gripper_masks,
+                *([scene_motion] if scene_motion else []),  # static-warp caches keep their keys
             ]
         ).encode()
     )
@@ -531,7 +570,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
             accelerator.wait_for_everyone()
         return out
     # 2. pairs (cached: a resumed run does not warp again)
-    cache = _pairs_cache(cfg, ae, out)
+    scene_motion = _pair_scene_motion(cfg, frames)
+    cache = _pairs_cache(cfg, ae, out, scene_motion)
     if not accelerator.is_main_process:  # the main process builds the cache, the others load it
         accelerator.wait_for_everyone()
     if cache.exists():
@@ -545,6 +585,7 @@ def train_model(cfg: TrainModelConfig) -> Path:
             pairs_per_frame=cfg.pairs_per_frame,
             seed=cfg.seed,
             progress=cfg.progress,
+            scene_motion=scene_motion,
         )
         cache.parent.mkdir(parents=True, exist_ok=True)
         tmp = cache.with_suffix(".tmp")
@@ -568,9 +609,13 @@ def train_model(cfg: TrainModelConfig) -> Path:
             "sources": frames.sources,
             "frames": len(frames),
             "pairs": len(pairs.src),
+            "pair_scene_motion": scene_motion,
             "init": cfg.init,
         },
     )
+    kept = _kept_refinements(cfg, init)
+    if kept:
+        info.training.update(autoencoder_refinement=kept[-1], autoencoder_refinements=kept)
     model = SynthesisModel(info, ae, dens)
     if accelerator.is_main_process:
         model.save_pretrained(out)

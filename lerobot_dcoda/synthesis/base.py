@@ -283,6 +283,12 @@ class Synthesizer(abc.ABC):
     uses_gripper_masks: ClassVar[bool] = True
     evals_per_pair: ClassVar[int] = 0
 
+    @property
+    def uses_scene_motion(self) -> bool:
+        """Whether :attr:`SynthesisBatch.part_labels` / ``part_motions`` (the other arm's motion) change the
+        output: callers skip computing them otherwise."""
+        return False
+
     def __init__(self, config: SynthesizerConfig | None = None) -> None:
         self.config = config if config is not None else self.config_class()
         if not isinstance(self.config, self.config_class):

@@ -48,6 +48,10 @@ class LearnedConfig(SynthesizerConfig):
     strict_robot: bool = True
     # Torch threads for sampling (0: torch's default).
     num_threads: int = 0
+    # With depth: move the batch's labelled scene parts (the OTHER arm, by its own relabelled joints:
+    # SynthesisBatch.part_labels / part_motions, from synthesis.scene_motion) in the conditioning warp. It
+    # needs both arms' perturbations at once, i.e. joint synthesis: on for dcoda, off for dmd.
+    scene_motion: bool = True
 
 
 @dataclass
@@ -57,9 +61,14 @@ class DCodaConfig(LearnedConfig):
 
 @dataclass
 class DmdConfig(LearnedConfig):
-    """The per-arm baseline (Bimanual DMD): one independent model per arm."""
+    """The per-arm baseline (Bimanual DMD): one independent model per arm.
+
+    Independent also in its geometry: an arm's view is made from that arm's perturbation alone, so the other
+    arm's motion (``scene_motion``) is not used unless switched on.
+    """
 
     model: str = "bundled"
+    scene_motion: bool = False
 
 
 class _LearnedSynthesizer(Synthesizer):
@@ -82,6 +91,10 @@ class _LearnedSynthesizer(Synthesizer):
         self._warp = WarpSynthesizer(WarpConfig(require_gripper_mask=False))
 
     @property
+    def uses_scene_motion(self) -> bool:
+        return self.config.scene_motion
+
+    @property
     def model_id(self) -> str:
         return self.config.model
 
@@ -101,6 +114,8 @@ class _LearnedSynthesizer(Synthesizer):
         warped = None
         if batch.depth is not None and self.config.use_depth:
             wb = replace(batch, gripper_masks={a: m for a, m in masks.items() if m is not None} or None)
+            if not self.config.scene_motion:
+                wb = replace(wb, part_labels=None, part_motions=None)
             warped = self._warp.warp_batch(wb, rng)
         ae = self.model.autoencoder
         factor = ae.downsample_factor

@@ -189,7 +189,8 @@ def warp_view(
     z = depth.astype(np.float64)
     scene = ~grip_src & np.isfinite(z) & (z > cfg.min_depth)
     t_inv = inverse(perturbation)
-    if part_labels is None or part_motions is None:
+    if part_labels is None or part_motions is None or not np.any(part_labels):
+        # no moving part in view: the one-transform path (label 0's motion is the identity)
         labels = np.zeros((h, w), np.int64)
         fwd = t_inv[None]  # (1, 4, 4): source camera -> target camera
     else:
@@ -276,6 +277,10 @@ class WarpSynthesizer(Synthesizer):
 
     needs_depth = True
     config: WarpConfig
+
+    @property
+    def uses_scene_motion(self) -> bool:
+        return True
 
     def gripper_masks(self, batch: SynthesisBatch) -> dict[str, np.ndarray | None]:
         """Each arm's mask of the pixels that move with its camera: given, else the simulator's segmentation.
