@@ -260,13 +260,7 @@ def evaluate_task(
                 )
                 ceiling += [psnr(images[a][i], clean.images[a][i]) for a in arms for i in range(len(rows))]
             t0 = time.perf_counter()
-            kin_labels, kin_motions = scene_motion(
-                depth,
-                intr,
-                {a: rel.source_camera_pose[a][rows] for a in arms},
-                {a: state[rows][:, prof.arm(a).state_indices] for a in arms},
-                {a: rel.state[rows][:, prof.arm(a).state_indices] for a in arms},
-            )
+            kin_labels, kin_motions = scene_motion.for_relabel(rel, rows, state, depth, intr)
             secs["scene_motion"].append((time.perf_counter() - t0) / len(rows))
             results = {}
             for name, syn in synths.items():

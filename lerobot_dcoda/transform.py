@@ -8,7 +8,6 @@ Python API (``DCodaTransform(cfg)(...)``) both call :meth:`DCodaTransform.run`.
 
 from __future__ import annotations
 
-import logging
 import os
 from dataclasses import asdict
 from pathlib import Path
@@ -17,8 +16,6 @@ from typing import Any
 import numpy as np
 
 from .configs import AugmentConfig
-
-logger = logging.getLogger(__name__)
 
 
 def _intrinsics_matrix(value: Any, width: int, height: int) -> np.ndarray:
@@ -42,8 +39,6 @@ def _fill_nonfinite(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
     return out
 
 
-# --scene-motion (configs.AugmentConfig.scene_motion)
-SCENE_MOTION_MODES = ("auto", "kinematic", "none")
 # Fields that say how a run is carried out, not what it computes: kept out of the recorded config so that a
 # resumed, overwritten, pushed or sharded run has the same provenance (and resume fingerprint) as a plain run.
 RUN_CONTROL_FIELDS = ("resume", "overwrite", "push_to_hub", "private", "num_shards", "shard_index", "device")
@@ -157,14 +152,14 @@ class DCodaTransform:
         from .robots.kinematics import BimanualKinematics
         from .robots.profile import profile_for_robot_type
         from .synthesis import make_synthesizer
+        from .synthesis.scene_motion import check_scene_motion_mode
 
         c = self.cfg
         if not c.repo_id:
             raise ValueError("--repo-id is required (the source LeRobot dataset)")
         if c.shard_index and not self.sharded:
             raise ValueError(f"--shard-index {c.shard_index} needs --num-shards > 1")
-        if c.scene_motion not in SCENE_MOTION_MODES:
-            raise ValueError(f"--scene-motion must be one of {SCENE_MOTION_MODES}, got {c.scene_motion!r}")
+        check_scene_motion_mode(c.scene_motion)
         if self.sharded and c.push_to_hub:
             raise ValueError("a shard is not a finished dataset; push the output of `lerobot-dcoda merge-shards`")
         source = self._open()
@@ -247,26 +242,11 @@ class DCodaTransform:
 
     def _scene_motion(self, profile, synth, has_depth: bool):
         """The other arm's kinematic motion for the warp (``--scene-motion``), or None where it does not apply."""
-        from .robots.profile import ProfileError
-        from .synthesis.scene_motion import KinematicSceneMotion
+        from .synthesis.scene_motion import resolve_scene_motion
 
-        mode = self.cfg.scene_motion
-        if mode == "none" or not synth.uses_scene_motion:
+        if not synth.uses_scene_motion:
             return None
-        if not has_depth:
-            if mode == "kinematic":
-                raise ValueError(
-                    "--scene-motion kinematic lifts the wrist views with their depth, but the dataset has no wrist "
-                    "depth; drop the flag (auto does nothing without depth)."
-                )
-            return None
-        try:
-            return KinematicSceneMotion(profile)
-        except (ProfileError, ValueError) as e:
-            if mode == "kinematic":
-                raise
-            logger.warning("scene motion off (--scene-motion auto): %s", e)
-            return None
+        return resolve_scene_motion(self.cfg.scene_motion, profile, has_depth)
 
     def _model_provenance(self, synth) -> dict[str, Any]:
         """Which model made the images: id, resolved path and content hash (training-free methods: their name)."""
@@ -359,15 +339,7 @@ class DCodaTransform:
                     masks[a] = grip[rows] if held else grip
             labels = motions = None
             if scene is not None and depth is not None:  # the other arm moves too (its relabelled joints)
-                joints = {a.name: state[rows][:, a.state_indices] for a in profile.arms}
-                labels, motions = scene(
-                    {a: depth[a][rows] for a in arms},
-                    intr,
-                    {a: rel.source_camera_pose[a][rows] for a in arms},
-                    joints,
-                    {a.name: rel.state[rows][:, a.state_indices] for a in profile.arms},
-                    masks,
-                )
+                labels, motions = scene.for_relabel(rel, rows, state, {a: depth[a][rows] for a in arms}, intr, masks)
             batch = SynthesisBatch(
                 images={a: rgb[a][rows] for a in arms},
                 perturbations={a: rel.camera_perturbation[a][rows] for a in arms},

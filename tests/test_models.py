@@ -190,14 +190,17 @@ def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path):
     # known count is planted, and the resumed log must start from it)
     state = out / "checkpoints" / "denoiser_dmd" / "state.pt"
     ck = torch.load(state, weights_only=False)
-    assert ck["extra"]["sec"] == [r["sec"] for r in _log(out) if "sec" in r][-1]
+    first = ck["extra"]["sec"]
+    assert first == [r["sec"] for r in _log(out) if "sec" in r][-1]
     ck["extra"]["sec"] = 1e6
     torch.save(ck, state)
     _train(lift_ball_dataset, out, *common, "--denoiser-steps", "60", "--resume")
     steps = [r["step"] for r in _log(out) if r["stage"] == "denoiser_dmd" and "train_loss" in r]
     assert steps == [10, 20, 30, 40, 50, 60]  # 40 steps, then 20 more: not restarted from 0
     secs = [r["sec"] for r in _log(out) if r["stage"] == "denoiser_dmd" and "sec" in r]
-    assert len(secs) == 2 and secs[1] > secs[0] and secs[1] >= 1e6  # the log's count adds up over the restart
+    # bookkeeping, not a timing: the first run's entry is the count it checkpointed, and the resumed run's
+    # continues from the (planted) checkpointed count instead of restarting at 0
+    assert len(secs) == 2 and secs[0] == first and secs[1] >= 1e6
     syn = make_synthesizer("dmd", model=str(out))
     assert syn.evals_per_pair == 6
     res = syn(_batch(lift_ball_dataset, n=2))

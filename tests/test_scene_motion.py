@@ -28,10 +28,10 @@ def test_link_geometry_agrees_with_the_kinematics_used_for_relabelling() -> None
     for arm in prof.arms:
         geo = ArmGeometry(arm, prof.resolve_model_path(arm))
         q = rng.uniform(-1.5, 1.5, (5, len(arm.joint_names)))
-        tool = geo.body_poses(q)[:, -1]
-        np.testing.assert_allclose(tool, kin.arms[arm.name].poses(q)["flange"], atol=1e-6)  # a micrometre
+        poses, shapes = geo.posed(q)
+        np.testing.assert_allclose(poses[:, -1], kin.arms[arm.name].poses(q)["flange"], atol=1e-6)  # a micrometre
+        np.testing.assert_array_equal(geo.body_poses(q), poses)
         # the tool capsule ends at the end effector (the fingertips), the base is far outside every capsule
-        shapes = geo.shapes(q)
         ee = kin.arms[arm.name].poses(q)["end_effector"]
         assert np.abs(shapes.distance(ee[:, None, :3, 3])[..., -1]).max() < 1e-6  # a micrometre
         beyond = ee[:, None, :3, 3] + 0.01 * ee[:, None, :3, 2]  # 1 cm past the fingertips, along the tool
@@ -43,11 +43,7 @@ def test_link_geometry_agrees_with_the_kinematics_used_for_relabelling() -> None
 
 
 def test_a_model_without_link_capsules_is_refused_with_the_way_out() -> None:
-    prof = load_profile("aloha_viperx_gym_sim")
-    try:
-        prof.resolve_model_path(prof.arms[0])
-    except ProfileError:
-        pytest.skip("gym-aloha (the ALOHA profile's model) is not installed")
+    prof = load_profile("aloha_viperx_gym_sim")  # gym-aloha's model files: scripts/setup.sh installs them
     with pytest.raises(ProfileError, match="scene-motion none"):
         KinematicSceneMotion(prof)
 
@@ -213,11 +209,7 @@ def test_augment_resolves_scene_motion_per_synthesizer_depth_and_model(caplog) -
     assert auto._scene_motion(ur5e, warp, False) is None
     assert auto._scene_motion(ur5e, dmd, True) is None
     assert DCodaTransform(AugmentConfig(scene_motion="none"))._scene_motion(ur5e, warp, True) is None
-    aloha = load_profile("aloha_viperx_gym_sim")
-    try:
-        aloha.resolve_model_path(aloha.arms[0])
-    except ProfileError:
-        pytest.skip("gym-aloha (the ALOHA profile's model) is not installed")
+    aloha = load_profile("aloha_viperx_gym_sim")  # gym-aloha's model files: scripts/setup.sh installs them
     assert auto._scene_motion(aloha, warp, True) is None
     assert "scene motion off" in caplog.text
     with pytest.raises(ProfileError, match="capsule"):

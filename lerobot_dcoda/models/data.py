@@ -280,12 +280,12 @@ def build_pairs(
     pairs_per_frame: int = 2,
     seed: int = 0,
     progress: bool = True,
-    scene_motion: bool = False,
+    scene: Any = None,
 ) -> PairSet:
     """Sample pairs, warp (with depth) and encode everything once: the denoiser then trains on latents only.
 
-    ``scene_motion``: warp with the other arm moved by its own joints' change (``frames.profile``'s link
-    capsules, :mod:`lerobot_dcoda.synthesis.scene_motion`), matching augment's ``--scene-motion``.
+    ``scene`` (a :class:`~lerobot_dcoda.synthesis.scene_motion.KinematicSceneMotion`): warp with the other arm
+    moved by its own joints' change, matching augment's ``--scene-motion``.
     """
     from tqdm import tqdm
 
@@ -296,13 +296,6 @@ def build_pairs(
     pose = relative_poses(frames, src, tgt)
     lat = torch.stack([autoencoder.encode_images(torch.from_numpy(frames.rgb[a])) for a in ARMS], dim=1).half()
     warp = valid = None
-    scene = None
-    if scene_motion and frames.depth is not None:
-        from ..synthesis.scene_motion import KinematicSceneMotion
-
-        if frames.profile is None:
-            raise ValueError("scene motion in training pairs needs one robot profile for every dataset")
-        scene = KinematicSceneMotion(frames.profile)
     if frames.depth is not None:
         chunk = 256
         wl, vl = [], []

@@ -429,12 +429,9 @@ def _refinement_history(init_training: dict, cfg: TrainModelConfig) -> list[dict
     """Every decoder refinement behind a model's autoencoder, oldest first: a refinement of a refinement keeps
     the earlier records (the bundled decoder's provenance), and a model given another model's refined
     autoencoder (``--autoencoder DIR``) inherits that model's history instead of recording its own run."""
-    if cfg.autoencoder:
-        index = _autoencoder_dir(cfg.autoencoder).parent / "model_index.json"
-        if index.is_file():
-            inherited = _past_refinements(json.loads(index.read_text()).get("training", {}))
-            if inherited:
-                return inherited
+    inherited = _kept_refinements(cfg, None) if cfg.autoencoder else []
+    if inherited:
+        return inherited
     return [*_past_refinements(init_training), {"config": asdict(cfg)}]
 
 
@@ -449,31 +446,14 @@ def _kept_refinements(cfg: TrainModelConfig, init: SynthesisModel | None) -> lis
     return []
 
 
-def _pair_scene_motion(cfg: TrainModelConfig, frames) -> bool:
-    """Whether the training pairs' warp moves the other arm (``--scene-motion``, resolved for this run)."""
-    from ..robots.profile import ProfileError
-    from ..synthesis.scene_motion import KinematicSceneMotion
+def _pair_scene_motion(cfg: TrainModelConfig, frames):
+    """The training pairs' labeller of the other arm (``--scene-motion``, resolved for this run), or None."""
+    from ..synthesis.scene_motion import check_scene_motion_mode, resolve_scene_motion
 
-    modes = ("auto", "kinematic", "none")
-    if cfg.scene_motion not in modes:
-        raise ValueError(f"--scene-motion must be one of {modes}, got {cfg.scene_motion!r}")
-    if cfg.scene_motion == "none" or (cfg.scene_motion == "auto" and cfg.variant == "dmd"):
-        return False
-    problem = None
-    if frames.depth is None:
-        problem = "the datasets have no wrist depth"
-    elif frames.profile is None:
-        problem = "the datasets use different robot profiles"
-    else:
-        try:
-            KinematicSceneMotion(frames.profile)
-        except (ProfileError, ValueError) as e:
-            problem = str(e)
-    if problem is None:
-        return True
-    if cfg.scene_motion == "kinematic":
-        raise ValueError(f"--scene-motion kinematic: {problem}; use --scene-motion auto or none")
-    return False
+    check_scene_motion_mode(cfg.scene_motion)
+    if cfg.scene_motion == "auto" and cfg.variant == "dmd":  # per arm: augment never gives it the other arm's motion
+        return None
+    return resolve_scene_motion(cfg.scene_motion, frames.profile, frames.depth is not None)
 
 
 def _pairs_cache(cfg: TrainModelConfig, ae: WristAutoencoder, out: Path, scene_motion: bool = False) -> Path:
@@ -570,8 +550,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
             accelerator.wait_for_everyone()
         return out
     # 2. pairs (cached: a resumed run does not warp again)
-    scene_motion = _pair_scene_motion(cfg, frames)
-    cache = _pairs_cache(cfg, ae, out, scene_motion)
+    scene = _pair_scene_motion(cfg, frames)
+    cache = _pairs_cache(cfg, ae, out, scene is not None)
     if not accelerator.is_main_process:  # the main process builds the cache, the others load it
         accelerator.wait_for_everyone()
     if cache.exists():
@@ -585,7 +565,7 @@ def train_model(cfg: TrainModelConfig) -> Path:
             pairs_per_frame=cfg.pairs_per_frame,
             seed=cfg.seed,
             progress=cfg.progress,
-            scene_motion=scene_motion,
+            scene=scene,
         )
         cache.parent.mkdir(parents=True, exist_ok=True)
         tmp = cache.with_suffix(".tmp")
@@ -609,7 +589,7 @@ def train_model(cfg: TrainModelConfig) -> Path:
             "sources": frames.sources,
             "frames": len(frames),
             "pairs": len(pairs.src),
-            "pair_scene_motion": scene_motion,
+            "pair_scene_motion": scene is not None,
             "init": cfg.init,
         },
     )

@@ -83,14 +83,12 @@ class ArmGeometry:
                 f"arm {arm.name!r}: {model_path} has no joint/body {e}; the link geometry needs the profile's "
                 "joint_names and root_link to name the model's joints and root body"
             ) from e
-        self._mj = mujoco
         self._data = mujoco.MjData(m)
         self._root = root
-        self._flange_site = None
-        try:
-            self._flange_site = int(m.site(arm.flange_frame).id)  # type: ignore[attr-defined]
+        try:  # the flange is a site (MJCF) or a body (a URDF link)
+            self._flange = ("site", int(m.site(arm.flange_frame).id))  # type: ignore[attr-defined]
         except KeyError:
-            self._flange_body = int(m.body(arm.flange_frame).id)  # type: ignore[attr-defined]
+            self._flange = ("body", int(m.body(arm.flange_frame).id))  # type: ignore[attr-defined]
         # the bodies downstream of the root that a joint moves (everything of the arm but its fixed base)
         moving = [b for b in range(m.nbody) if self._moves(b)]  # type: ignore[attr-defined]
         self.bodies = moving
@@ -125,10 +123,12 @@ class ArmGeometry:
 
     def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per frame: body poses ``(nb, 4, 4)``, geom poses ``(G, 4, 4)`` and the flange pose, all in world."""
-        m, d, mj = self.model, self._data, self._mj
+        import mujoco
+
+        m, d = self.model, self._data
         d.qpos[:] = 0.0
         d.qpos[self.qpos_adr] = q
-        mj.mj_kinematics(m, d)
+        mujoco.mj_kinematics(m, d)
         root = np.eye(4)
         root[:3, :3], root[:3, 3] = d.xmat[self._root].reshape(3, 3), d.xpos[self._root]
         to_world = self.base @ inverse(root)
@@ -140,36 +140,34 @@ class ArmGeometry:
 
         bodies = pose(d.xmat[self.bodies], d.xpos[self.bodies])
         geoms = pose(d.geom_xmat[self._geoms], d.geom_xpos[self._geoms])
-        if self._flange_site is not None:
-            flange = pose(d.site_xmat[[self._flange_site]], d.site_xpos[[self._flange_site]])[0]
+        kind, idx = self._flange
+        if kind == "site":
+            flange = pose(d.site_xmat[[idx]], d.site_xpos[[idx]])[0]
         else:
-            flange = pose(d.xmat[[self._flange_body]], d.xpos[[self._flange_body]])[0]
+            flange = pose(d.xmat[[idx]], d.xpos[[idx]])[0]
         return bodies, geoms, flange
 
-    def body_poses(self, q: np.ndarray) -> np.ndarray:
-        """World poses ``(N, nb + 1, 4, 4)`` of the moving bodies, then the tool (the flange frame)."""
+    def posed(self, q: np.ndarray) -> tuple[np.ndarray, LinkShapes]:
+        """At joints ``q`` ``(N, n)``, one kinematics pass per frame: the world poses ``(N, nb + 1, 4, 4)`` of the
+        moving bodies then the tool (the flange frame), and the link capsules (the tool's has body index ``nb``)."""
         q = np.atleast_2d(np.asarray(q, np.float64))
-        out = []
-        for row in q:
-            bodies, _, flange = self._kinematics(row)
-            out.append(np.concatenate([bodies, flange[None]]))
-        return np.stack(out)
-
-    def shapes(self, q: np.ndarray) -> LinkShapes:
-        """The link capsules (plus the tool capsule, body index ``nb``) at joints ``q`` ``(N, n)``."""
-        q = np.atleast_2d(np.asarray(q, np.float64))
-        centres, axes = [], []
+        poses, centres, axes = [], [], []
         seg = self.tool_length - self.tool_radius  # the tool segment; its end cap ends at the end effector
         for row in q:
-            _, geoms, flange = self._kinematics(row)
+            bodies, geoms, flange = self._kinematics(row)
+            poses.append(np.concatenate([bodies, flange[None]]))
             z = flange[:3, 2]
             centres.append(np.concatenate([geoms[:, :3, 3], (flange[:3, 3] + 0.5 * seg * z)[None]]))
             axes.append(np.concatenate([geoms[:, :3, 2], z[None]]))
-        nb = len(self.bodies)
-        return LinkShapes(
+        shapes = LinkShapes(
             centres=np.stack(centres),
             axes=np.stack(axes),
             half_lengths=np.append(self._half, 0.5 * seg),
             radii=np.append(self._radius, self.tool_radius),
-            body=np.append(self._geom_body, nb),
+            body=np.append(self._geom_body, len(self.bodies)),
         )
+        return np.stack(poses), shapes
+
+    def body_poses(self, q: np.ndarray) -> np.ndarray:
+        """World poses ``(N, nb + 1, 4, 4)`` of the moving bodies, then the tool (the flange frame)."""
+        return self.posed(q)[0]

@@ -18,14 +18,51 @@ gripper presses on it.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from ..robots.geometry import ArmGeometry
 from ..robots.poses import inverse
-from ..robots.profile import RobotProfile
+from ..robots.profile import ProfileError, RobotProfile
 from .base import Intrinsics
+
+logger = logging.getLogger(__name__)
+
+# --scene-motion of augment and train-model
+SCENE_MOTION_MODES = ("auto", "kinematic", "none")
+
+
+def check_scene_motion_mode(mode: str) -> None:
+    if mode not in SCENE_MOTION_MODES:
+        raise ValueError(f"--scene-motion must be one of {SCENE_MOTION_MODES}, got {mode!r}")
+
+
+def resolve_scene_motion(mode: str, profile: RobotProfile | None, has_depth: bool) -> KinematicSceneMotion | None:
+    """``--scene-motion``: the labeller, or None. ``auto`` is off (with a warning where the robot model cannot
+    locate the other arm) where ``kinematic`` is an error: no depth, no single profile, no link capsules."""
+    check_scene_motion_mode(mode)
+    if mode == "none":
+        return None
+    problem = None
+    if not has_depth:
+        problem = "the dataset has no wrist depth to lift the views with"
+    elif profile is None:
+        problem = "the datasets use different robot profiles"
+    else:
+        try:
+            return KinematicSceneMotion(profile)
+        except (ProfileError, ValueError) as e:
+            if mode == "kinematic":
+                raise
+            problem = str(e)
+    if mode == "kinematic":
+        raise ValueError(f"--scene-motion kinematic: {problem}; use --scene-motion auto (off here) or none")
+    if has_depth:  # without depth auto is simply a no-op
+        logger.warning("scene motion off (--scene-motion auto): %s", problem)
+    return None
 
 
 class KinematicSceneMotion:
@@ -69,12 +106,11 @@ class KinematicSceneMotion:
             n, h, w = d.shape
             k = Intrinsics.from_any(intrinsics[arm], w, h).scaled_to(w, h)  # type: ignore[arg-type]
             cam = np.asarray(camera_poses[arm], np.float64)
-            before = geo.body_poses(joints[b])  # (B, L-1, 4, 4)
+            before, shapes = geo.posed(joints[b])  # (B, L-1, 4, 4) and the capsules at the recorded joints
             after = geo.body_poses(target_joints[b])
             world = after @ inverse(before)
             world = np.concatenate([np.tile(np.eye(4), (n, 1, 1, 1)), world], axis=1)  # label 0: static
             motions[arm] = inverse(cam)[:, None] @ world @ cam[:, None]
-            shapes = geo.shapes(joints[b])
             v, u = np.mgrid[0:h, 0:w].astype(np.float64) + 0.5
             x = (u - k.cx) / k.fx
             y = (v - k.cy) / k.fy
@@ -93,3 +129,25 @@ class KinematicSceneMotion:
                 lab[np.broadcast_to(np.asarray(grip, bool), lab.shape)] = 0
             labels[arm] = lab.astype(np.int64)
         return labels, motions
+
+    def for_relabel(
+        self,
+        relabel: Any,
+        rows: np.ndarray,
+        state: np.ndarray,
+        depth: Mapping[str, np.ndarray],
+        intrinsics: Mapping[str, object],
+        gripper_masks: Mapping[str, np.ndarray | None] | None = None,
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """:meth:`__call__` for the augmented ``rows`` of an episode after
+        :func:`~lerobot_dcoda.perturb.relabel.relabel_episode` (``relabel``; ``state`` the recorded
+        ``observation.state`` rows of the whole episode, ``depth`` already the rows')."""
+        arms = self.profile.arms
+        return self(
+            depth,
+            intrinsics,
+            {a.name: relabel.source_camera_pose[a.name][rows] for a in arms},
+            {a.name: np.asarray(state)[rows][:, a.state_indices] for a in arms},
+            {a.name: relabel.state[rows][:, a.state_indices] for a in arms},
+            gripper_masks,
+        )
