@@ -84,6 +84,8 @@ VARIANTS = {
 # held-object masks (auto); their ablations change one thing each. `dcoda_noheld`: the fixed-mount masks alone
 # (augment's default until 2026-12-16, and what train-model's pairs use).
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
+# dcoda with one setting changed, augment's masks (see main for what each changes)
+DCODA_ABLATIONS = ("dcoda_full", "dcoda_1step", "dcoda_4step", "dcoda_nomotion", "dcoda_fp32", "dcoda_alt")
 MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_noheld"}
 RENDER_MASK_VARIANTS = {"warp_rendermask"}
 HELD_MASK_VARIANTS = {
@@ -91,12 +93,13 @@ HELD_MASK_VARIANTS = {
     "warp_mountheld": "mount",
     "warp_hybridmask": "hybrid",
     "warp_kinmotion": "hybrid",
-    **{v: "hybrid" for v in (*LEARNED, "dcoda_full", "dcoda_1step", "dcoda_nomotion")},
+    **{v: "hybrid" for v in (*LEARNED, *DCODA_ABLATIONS)},
 }
 # Variants handed the other arm's kinematic motion (synthesis.scene_motion), as augment hands it to every
 # synthesizer that uses it; dmd gets it too and ignores it (per-arm, DmdConfig.scene_motion False).
-KIN_MOTION_VARIANTS = {"warp_kinmotion", *LEARNED, "dcoda_full", "dcoda_1step", "dcoda_noheld"}
+KIN_MOTION_VARIANTS = {"warp_kinmotion", *LEARNED, *DCODA_ABLATIONS, "dcoda_noheld"}
 EVALS: dict[str, int] = {}
+DTYPES: dict[str, str] = {}  # the learned variants' network precision
 # The grid's columns (between source and oracle): the baselines and the learned models at augment's defaults.
 GRID_VARIANTS = ("identity", "warp_kinmotion", "dmd", "dcoda")
 
@@ -153,6 +156,8 @@ def evaluate_task(
     synths = {name: make_synthesizer(kind, **kw) for name, (kind, kw) in VARIANTS.items()}
     for name, syn in synths.items():
         EVALS[name] = int(getattr(syn, "evals_per_pair", 0))
+        if hasattr(syn, "dtype"):
+            DTYPES[name] = str(syn.dtype).removeprefix("torch.")
     oracle = make_synthesizer("oracle")
     out: dict = {"episodes": len(eps), "by_range": {}}
     mount_iou: list[float] = []
@@ -230,10 +235,12 @@ def evaluate_task(
             if rname == ranges[0] and "dcoda" in synths:  # the latent space's own ceiling (issue: >= 30 dB)
                 import torch
 
-                ae = synths["dcoda"].model.autoencoder
-                for a in arms:
-                    recon = ae.decode_images(ae.encode_images(torch.from_numpy(images[a]))).numpy()
-                    ae_psnr.extend(psnr(recon[i], images[a][i]) for i in range(len(rows)))
+                syn = synths["dcoda"]
+                ae = syn.model.autoencoder
+                with syn.model.autocast(syn.dtype):  # at the precision dcoda samples in
+                    for a in arms:
+                        recon = ae.decode_images(ae.encode_images(torch.from_numpy(images[a]))).numpy()
+                        ae_psnr.extend(psnr(recon[i], images[a][i]) for i in range(len(rows)))
             if rname == ranges[0]:
                 mount_iou += [mask_iou(mount_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
                 render_iou += [mask_iou(render_rows[a][i], grip[a][i]) for a in arms for i in range(len(rows))]
@@ -259,9 +266,11 @@ def evaluate_task(
                     )
                 )
                 ceiling += [psnr(images[a][i], clean.images[a][i]) for a in arms for i in range(len(rows))]
-            t0 = time.perf_counter()
-            kin_labels, kin_motions = scene_motion.for_relabel(rel, rows, state, depth, intr)
-            secs["scene_motion"].append((time.perf_counter() - t0) / len(rows))
+            kin_labels = kin_motions = None
+            if any(n in KIN_MOTION_VARIANTS and s.uses_scene_motion for n, s in synths.items()):
+                t0 = time.perf_counter()  # only when a selected variant uses the labels
+                kin_labels, kin_motions = scene_motion.for_relabel(rel, rows, state, depth, intr)
+                secs["scene_motion"].append((time.perf_counter() - t0) / len(rows))
             results = {}
             for name, syn in synths.items():
                 moving = name in KIN_MOTION_VARIANTS and syn.uses_scene_motion
@@ -358,6 +367,7 @@ def main() -> None:
     ap.add_argument("--ranges", nargs="+", default=list(RANGES), choices=list(RANGES))
     ap.add_argument("--grid", default="/tmp/nvs_eval/nvs_grid.png", help="PNG grid path ('' to skip)")
     ap.add_argument("--dcoda-model", default=LEARNED["dcoda"], help="dcoda model ('bundled' or a directory; '' skips)")
+    ap.add_argument("--alt-dcoda-model", default="", help="a second dcoda model, scored as variant dcoda_alt")
     ap.add_argument("--dmd-model", default=LEARNED["dmd"], help="dmd model ('bundled:dmd' or a directory; '' skips)")
     ap.add_argument(
         "--held-guard",
@@ -378,12 +388,18 @@ def main() -> None:
         # PSNR favours over a sample), hole-filling like the default
         VARIANTS["dcoda_full"] = ("dcoda", {"model": args.dcoda_model, "keep_observed": False})
         VARIANTS["dcoda_1step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 1})
+        VARIANTS["dcoda_4step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 4})
+        # float32 networks: what the default (precision auto: bfloat16 autocast on an AMX / AVX512-BF16 CPU)
+        # gives up in quality for its speed
+        VARIANTS["dcoda_fp32"] = ("dcoda", {"model": args.dcoda_model, "precision": "float32"})
         # the fixed-mount masks alone (no held object, no render): augment's default before 2026-12-16
         VARIANTS["dcoda_noheld"] = ("dcoda", {"model": args.dcoda_model})
         # the joint model without the other arm's kinematic motion: what the network's cross-arm attention
         # alone buys over dmd
         VARIANTS["dcoda_nomotion"] = ("dcoda", {"model": args.dcoda_model, "scene_motion": False})
 
+    if args.alt_dcoda_model:  # another dcoda model (a fine-tune) side by side, everything else as dcoda
+        VARIANTS["dcoda_alt"] = ("dcoda", {"model": args.alt_dcoda_model})
     if args.variants:
         keep = args.variants.split(",")
         unknown = sorted(set(keep) - set(VARIANTS))
@@ -443,8 +459,10 @@ def summary(per_task: dict[str, dict], args: argparse.Namespace) -> dict:
         v: float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][v] for t in per_task])) / 1000
         for v in variants
     }
-    for extra in ("oracle", "sim_masks", "scene_motion"):
-        sec[extra] = float(np.median([per_task[t]["by_range"][first]["ms_per_pair"][extra] for t in per_task])) / 1000
+    for extra in ("oracle", "sim_masks", "scene_motion"):  # scene_motion: absent when no variant used the labels
+        ms = [per_task[t]["by_range"][first]["ms_per_pair"].get(extra) for t in per_task]
+        if all(m is not None for m in ms):
+            sec[extra] = float(np.median(ms)) / 1000
     return {
         "what": "median over (frame, arm) vs oracle renders; sources are the recorded (video-compressed) frames",
         "psnr": pick("psnr"),
@@ -458,6 +476,7 @@ def summary(per_task: dict[str, dict], args: argparse.Namespace) -> dict:
         "sec_per_pair": {k: round(v, 5) for k, v in sec.items()},
         "evals_per_pair": {**{v: EVALS.get(v, 0) for v in variants}, "oracle": 0},
         "models": {v: VARIANTS[v][1].get("model") for v in variants if "model" in VARIANTS[v][1]},
+        "precision": {v: DTYPES[v] for v in variants if v in DTYPES},
         "autoencoder_psnr": {t: per_task[t]["autoencoder_psnr"] for t in per_task},
         "gripper_mask_iou": {
             kind: {t: per_task[t][f"{kind}_mask_iou_vs_segmentation"] for t in per_task} for kind in ("mount", "render")

@@ -87,6 +87,10 @@ class AugmentConfig:
     model: str = "bundled"
     # Where the learned model samples: cpu, cuda, cuda:1 ...
     device: str = "cpu"
+    # The learned model's network precision: "auto" (bfloat16 autocast where the hardware computes it natively:
+    # AMX / AVX512-BF16 CPUs, bf16 GPUs; ~2x faster dcoda pairs on such a CPU, same scores in
+    # benchmarks/nvs_quality.py), "float32" or "bfloat16".
+    precision: str = "auto"
     # Robot profile name or file; default: chosen from the dataset's robot_type.
     robot_profile: str | None = None
     # Replace every k-th state by its augmented twin (paper §III-D).

@@ -1,7 +1,8 @@
 """The bundled ALOHA (ViperX 300s) profile: FK against gym-aloha's MuJoCo model, IK round trip.
 
 The model file comes from the ``gym-aloha`` package, installed without its dependencies by
-``scripts/setup.sh`` (its requirements pin mujoco < 3.9): the FK / IK checks run wherever it is installed.
+``scripts/setup.sh`` (its requirements pin mujoco < 3.9): the FK / IK check requires it (a missing install fails
+loudly instead of skipping); the profile check also covers the error a user without it gets.
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ def test_aloha_profile_is_valid_and_not_auto_matched() -> None:
             prof.resolve_model_path(prof.arms[0])
 
 
-@pytest.mark.skipif(not HAVE_GYM_ALOHA, reason="gym-aloha's model files are not installed (scripts/setup.sh does)")
 def test_aloha_fk_matches_gym_aloha_and_ik_round_trips() -> None:
     """FK of the profile equals gym-aloha's MuJoCo model at random joint configurations; IK reaches 1 cm offsets."""
     import mujoco

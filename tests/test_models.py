@@ -133,6 +133,25 @@ def test_sampling_is_seeded_and_keeps_each_sample_with_its_conditioning(tiny_mod
     assert not torch.allclose(z[0], z[1], atol=1e-3)  # samples differ: conditioning is used
 
 
+def test_bfloat16_sampling_is_seeded_and_matches_float32(tiny_model, lift_ball_dataset):
+    """precision="bfloat16" (augment's auto on an AMX / AVX512-BF16 CPU) gives the float32 views up to rounding."""
+    from lerobot_dcoda.synthesis import make_synthesizer
+    from lerobot_dcoda.synthesis.metrics import psnr
+
+    batch = _batch(lift_ball_dataset)
+    fp32 = make_synthesizer("dcoda", model=str(tiny_model), precision="float32")(batch, seed=3)
+    bf16 = make_synthesizer("dcoda", model=str(tiny_model), precision="bfloat16")
+    a, b = bf16(batch, seed=3), bf16(_batch(lift_ball_dataset), seed=3)
+    assert fp32.info["dtype"] == "torch.float32" and a.info["dtype"] == "torch.bfloat16"
+    for arm in ("left", "right"):
+        np.testing.assert_array_equal(a.images[arm], b.images[arm])  # deterministic under a seed
+        holes = ~fp32.valid[arm]  # the model's own pixels (observed ones are the warp's in both)
+        assert holes.any()
+        assert psnr(a.images[arm], fp32.images[arm], holes) > 30.0
+    with pytest.raises(ValueError, match="precision must be one of"):
+        make_synthesizer("dcoda", model=str(tiny_model), precision="fp8")
+
+
 def test_save_load_roundtrip_and_half_precision(tiny_model, tmp_path):
     from lerobot_dcoda.models.pipeline import SynthesisModel
 

@@ -143,7 +143,7 @@ class WristAutoencoder(ModelMixin, ConfigMixin):
         out = []
         for i in range(0, len(images), batch_size):
             x = images[i : i + batch_size].to(self.device).permute(0, 3, 1, 2).float() / 127.5 - 1.0
-            out.append(self.encode(x)[0] * self.config.scaling_factor)
+            out.append(self.encode(x)[0].float() * self.config.scaling_factor)  # float32 under autocast too
         return torch.cat(out) if out else torch.empty(0)
 
     @torch.no_grad()
@@ -152,5 +152,6 @@ class WristAutoencoder(ModelMixin, ConfigMixin):
         out = []
         for i in range(0, len(latents), batch_size):
             x = self.decode(latents[i : i + batch_size].to(self.device) / self.config.scaling_factor)
-            out.append(((x.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8).permute(0, 2, 3, 1).cpu())
+            # float32 before quantising: bfloat16 (autocast) has 8 mantissa bits, too few for 0..255 steps
+            out.append(((x.float().clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8).permute(0, 2, 3, 1).cpu())
         return torch.cat(out) if out else torch.empty(0, dtype=torch.uint8)

@@ -33,6 +33,32 @@ VARIANTS = ("dcoda", "dmd")
 BUNDLED_DIR = Path(__file__).resolve().parent / "bundled"
 
 
+PRECISIONS = ("auto", "float32", "bfloat16")
+
+
+def sampling_dtype(precision: str, device: str | torch.device = "cpu") -> torch.dtype:
+    """The dtype the networks sample in: ``"auto"`` is bfloat16 where the hardware computes it natively.
+
+    Why: on a CPU with AMX / AVX512-BF16 (current Xeons) bfloat16 autocast runs the denoiser ~3x and the
+    autoencoder ~2x faster than float32, and the sampled views score the same against ground truth
+    (benchmarks/nvs_quality.py, ``dcoda_fp32``). Elsewhere bfloat16 is emulated and slower, so ``auto`` keeps
+    float32. The scheduler arithmetic and the uint8 conversion stay in float32 either way.
+    """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    if precision != "auto":
+        return getattr(torch, precision)
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float32
+    if dev.type == "cpu":
+        native = any(
+            getattr(torch.cpu, f, lambda: False)() for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+        )
+        return torch.bfloat16 if native else torch.float32
+    return torch.float32
+
+
 class ModelMismatchError(ValueError):
     """A model is asked to synthesize for data it was not trained for (image size, cameras, robot)."""
 
@@ -185,6 +211,10 @@ class SynthesisModel:
             )
 
     # ------------------------------------------------------------ sampling
+    def autocast(self, dtype: torch.dtype) -> torch.autocast:
+        """Mixed precision for the networks (``dtype`` from :func:`sampling_dtype`); float32: a no-op."""
+        return torch.autocast(self.device.type, dtype=dtype, enabled=dtype != torch.float32)
+
     def sampling_scheduler(self, steps: int | None = None) -> DDIMScheduler:
         s = DDIMScheduler.from_config(self.scheduler.config, timestep_spacing="trailing", clip_sample=False)
         s.set_timesteps(steps or self.info.num_inference_steps)
@@ -222,6 +252,6 @@ class SynthesisModel:
         x = (noise if noise is not None else torch.randn(base.shape, generator=generator)).to(dev).float()
         for t in sched.timesteps:
             tt = torch.full((x.shape[0],), int(t), device=dev, dtype=torch.long)
-            v = self._predict(x, tt, cond, pose)
+            v = self._predict(x, tt, cond, pose).float()  # the DDIM update in float32 under autocast too
             x = sched.step(v.flatten(0, 1), t, x.flatten(0, 1)).prev_sample.reshape(x.shape)
         return base + x * self.info.residual_scale

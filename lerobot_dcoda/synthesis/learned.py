@@ -48,6 +48,9 @@ class LearnedConfig(SynthesizerConfig):
     strict_robot: bool = True
     # Torch threads for sampling (0: torch's default).
     num_threads: int = 0
+    # Network precision: "auto" (bfloat16 autocast where the hardware computes it natively: AMX / AVX512-BF16
+    # CPUs, bf16 GPUs; float32 elsewhere), "float32" or "bfloat16". See models.pipeline.sampling_dtype.
+    precision: str = "auto"
     # With depth: move the batch's labelled scene parts (the OTHER arm, by its own relabelled joints:
     # SynthesisBatch.part_labels / part_motions, from synthesis.scene_motion) in the conditioning warp. It
     # needs both arms' perturbations at once, i.e. joint synthesis: on for dcoda, off for dmd.
@@ -89,6 +92,9 @@ class _LearnedSynthesizer(Synthesizer):
         self.steps = int(steps)
         self.evals_per_pair = self.steps * len(self.model.denoisers)  # type: ignore[misc]
         self._warp = WarpSynthesizer(WarpConfig(require_gripper_mask=False))
+        from ..models.pipeline import sampling_dtype
+
+        self.dtype = sampling_dtype(self.config.precision, self.model.device)
 
     @property
     def uses_scene_motion(self) -> bool:
@@ -124,21 +130,22 @@ class _LearnedSynthesizer(Synthesizer):
             torch.set_num_threads(self.config.num_threads)
         try:
             out = {a: np.empty_like(batch.images[a]) for a in arms}
-            for s in range(0, n, self.config.batch_size):
-                sl = slice(s, min(n, s + self.config.batch_size))
-                src = torch.stack([ae.encode_images(torch.from_numpy(batch.images[a][sl])) for a in arms], 1)
-                if warped is not None:
-                    base = torch.stack([ae.encode_images(torch.from_numpy(warped.images[a][sl])) for a in arms], 1)
-                    valid = torch.stack([mask_to_latent(warped.valid[a][sl], factor) for a in arms], 1)  # type: ignore[index]
-                else:
-                    base, valid = src, torch.zeros_like(src[:, :, :1])
-                delta = torch.from_numpy(np.stack([batch.perturbations[a][sl] for a in arms], 1))
-                noise = torch.stack(
-                    [torch.randn(src.shape[1:], generator=torch.Generator().manual_seed(int(k))) for k in seeds[sl]]
-                )
-                z = self.model.generate(src, base, valid, delta, noise=noise, steps=self.steps)
-                for i, a in enumerate(arms):
-                    out[a][sl] = ae.decode_images(z[:, i]).numpy()
+            with self.model.autocast(self.dtype):  # bfloat16 where native (config.precision)
+                for s in range(0, n, self.config.batch_size):
+                    sl = slice(s, min(n, s + self.config.batch_size))
+                    src = torch.stack([ae.encode_images(torch.from_numpy(batch.images[a][sl])) for a in arms], 1)
+                    if warped is not None:
+                        base = torch.stack([ae.encode_images(torch.from_numpy(warped.images[a][sl])) for a in arms], 1)
+                        valid = torch.stack([mask_to_latent(warped.valid[a][sl], factor) for a in arms], 1)  # type: ignore[index]
+                    else:
+                        base, valid = src, torch.zeros_like(src[:, :, :1])
+                    delta = torch.from_numpy(np.stack([batch.perturbations[a][sl] for a in arms], 1))
+                    noise = torch.stack(
+                        [torch.randn(src.shape[1:], generator=torch.Generator().manual_seed(int(k))) for k in seeds[sl]]
+                    )
+                    z = self.model.generate(src, base, valid, delta, noise=noise, steps=self.steps)
+                    for i, a in enumerate(arms):
+                        out[a][sl] = ae.decode_images(z[:, i]).numpy()
         finally:
             torch.set_num_threads(old_threads)
         if self.config.keep_observed and warped is not None and warped.valid is not None:
@@ -154,7 +161,7 @@ class _LearnedSynthesizer(Synthesizer):
             images=out,
             valid=None if warped is None else warped.valid,
             depth=None if warped is None else warped.depth,
-            info={"evals_per_pair": self.evals_per_pair, "model": self.config.model},
+            info={"evals_per_pair": self.evals_per_pair, "model": self.config.model, "dtype": str(self.dtype)},
         )
 
 
