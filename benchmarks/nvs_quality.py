@@ -159,6 +159,7 @@ def evaluate_task(
         if hasattr(syn, "dtype"):
             DTYPES[name] = str(syn.dtype).removeprefix("torch.")
     oracle = make_synthesizer("oracle")
+    warmed: set[str] = set()
     out: dict = {"episodes": len(eps), "by_range": {}}
     mount_iou: list[float] = []
     render_iou: list[float] = []
@@ -292,6 +293,9 @@ def evaluate_task(
                     part_motions=dict(kin_motions) if moving else None,
                     sim=None if name in MOUNT_MASK_VARIANTS | RENDER_MASK_VARIANTS | set(HELD_MASK_VARIANTS) else ctx,
                 )
+                if name not in warmed:  # steady state: torch's one-time kernel setup (~1 s) stays out of timings
+                    syn(batch.take([0]))
+                    warmed.add(name)
                 t0 = time.perf_counter()
                 res = syn(batch)
                 # the labels' cost belongs to the variants that use them

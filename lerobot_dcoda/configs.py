@@ -238,6 +238,11 @@ class TrainModelConfig:
     # 0: torch's default thread count.
     num_threads: int = 0
     device: str = "auto"
+    # Mixed precision of the training steps: "no" (float32, how the bundled models were trained) or "bf16"
+    # (autocast; the loss and optimizer stay float32). On a CPU with AMX / AVX512-BF16, bf16 made one training
+    # step ~1.7x (denoiser) and ~1.8x (autoencoder) faster at one thread; no model trained with it has been
+    # benchmarked yet.
+    mixed_precision: str = "no"
     progress: bool = True
     resume: bool = False
     overwrite: bool = False

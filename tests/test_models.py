@@ -195,6 +195,10 @@ def test_train_model_bad_input(lift_ball_dataset, tmp_path, tiny_model):
         )
     with pytest.raises(FileExistsError, match="--resume"):
         train_model(TrainModelConfig(repo_id=ds.repo_id, root=ds.root, output_dir=str(tiny_model)))
+    with pytest.raises(ValueError, match="--mixed-precision must be no or bf16"):
+        train_model(
+            TrainModelConfig(repo_id=ds.repo_id, root=ds.root, output_dir=str(tmp_path / "m"), mixed_precision="fp8")
+        )
 
 
 def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path):
@@ -257,13 +261,18 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path)
 
 
 def test_fine_tune_from_a_trained_model(lift_ball_dataset, tiny_model, tmp_path):
-    """--init: the autoencoder, its latent scale and the residual scale stay those the denoiser was trained at."""
+    """--init: the autoencoder, its latent scale and the residual scale stay those the denoiser was trained at.
+
+    Trained with --mixed-precision bf16 (autocast): the steps run and the losses stay finite.
+    """
     from lerobot_dcoda.models.pipeline import SynthesisModel
 
     out = _train(
         lift_ball_dataset, tmp_path / "ft", "--init", str(tiny_model), "--autoencoder-steps", "0",
-        "--denoiser-steps", "20", "--cache-dir", str(tmp_path / "cache"),
+        "--denoiser-steps", "20", "--cache-dir", str(tmp_path / "cache"), "--mixed-precision", "bf16",
     )  # fmt: skip
+    losses = [r[k] for r in _log(out) if r["stage"] == "denoiser_dcoda" for k in ("loss", "train_loss") if k in r]
+    assert losses and np.isfinite(losses).all()
     base, ft = SynthesisModel.from_pretrained(tiny_model), SynthesisModel.from_pretrained(out)
     assert ft.info.residual_scale == base.info.residual_scale
     assert ft.autoencoder.config.scaling_factor == base.autoencoder.config.scaling_factor
@@ -275,6 +284,7 @@ def test_fine_tune_from_a_trained_model(lift_ball_dataset, tiny_model, tmp_path)
     ]
     assert any(moved)  # the denoiser was trained further
     assert ft.info.training["init"] == str(tiny_model)
+    assert ft.info.training["config"]["mixed_precision"] == "bf16"
 
 
 def test_refining_the_decoder_keeps_the_latent_space_and_the_denoisers(lift_ball_dataset, tiny_model, tmp_path):

@@ -97,6 +97,15 @@ class _LossMeter:
             self.losses = []
 
 
+def _autocast(cfg: TrainModelConfig, dev: torch.device) -> torch.autocast:
+    """The training forward passes under --mixed-precision bf16 (no gradient scaler needed, unlike fp16).
+
+    torch's autocast rather than accelerate's mixed_precision: accelerate's state is one per process and
+    refuses a second setting, so two train_model calls in one process (a script, the tests) could not differ.
+    """
+    return torch.autocast(dev.type, dtype=torch.bfloat16, enabled=cfg.mixed_precision == "bf16")
+
+
 def train_autoencoder(
     cfg: TrainModelConfig, frames, out: Path, init: WristAutoencoder | None, accelerator
 ) -> WristAutoencoder:
@@ -159,7 +168,9 @@ def train_autoencoder(
         if rng.random() < 0.5:
             batch = batch[:, :, ::-1]  # horizontal flips: cheap extra variety for a small dataset
         x = torch.from_numpy(np.ascontiguousarray(batch)).to(dev).permute(0, 3, 1, 2).float() / 127.5 - 1.0
-        rec, mean, logvar = ae(x)
+        with _autocast(cfg, dev):
+            rec, mean, logvar = ae(x)
+        rec, mean, logvar = rec.float(), mean.float(), logvar.float()  # the loss in float32
         err = rec - x
         loss = err.abs().mean() + err.pow(2).mean()
         if not decoder_only:  # a frozen encoder's posterior is fixed: no KL term to train
@@ -335,13 +346,15 @@ def train_denoisers(
         cond = torch.cat([src, base, valid], dim=2).to(dev)
         pose = pose_features(delta, tscale).to(dev)
         xt, v, t = xt.to(dev), v.to(dev), t.to(dev)
-        if "joint" in dens:
-            pred = dens["joint"](xt, t, cond, pose)
-        else:
-            pred = torch.cat(
-                [dens[a](xt[:, i : i + 1], t, cond[:, i : i + 1], pose[:, i : i + 1]) for i, a in enumerate(keys)], 1
-            )
-        loss = (pred - v).pow(2).mean()
+        with _autocast(cfg, dev):
+            if "joint" in dens:
+                pred = dens["joint"](xt, t, cond, pose)
+            else:
+                pred = torch.cat(
+                    [dens[a](xt[:, i : i + 1], t, cond[:, i : i + 1], pose[:, i : i + 1]) for i, a in enumerate(keys)],
+                    1,
+                )
+        loss = (pred.float() - v).pow(2).mean()
         opt.zero_grad(set_to_none=True)
         accelerator.backward(loss)
         accelerator.clip_grad_norm_(params, 1.0)
@@ -495,6 +508,8 @@ def train_model(cfg: TrainModelConfig) -> Path:
             "--autoencoder-train decoder refines the decoder of the --init model's autoencoder (the encoder stays "
             "frozen); give --init bundled (or a model directory) and no --autoencoder"
         )
+    if cfg.mixed_precision not in ("no", "bf16"):
+        raise ValueError(f"--mixed-precision must be no or bf16, got {cfg.mixed_precision!r}")
     out = Path(cfg.output_dir)
     if (out / "model_index.json").exists() and not (cfg.resume or cfg.overwrite):
         raise FileExistsError(f"{out} already holds a model; pass --resume to continue training it or --overwrite")
