@@ -224,11 +224,11 @@ class TrainModelConfig:
     depth_dropout: float = 0.15
     # With depth: warp the training pairs with the other arm moved to its joints at the target frame, as augment's
     # --scene-motion moves it to its relabelled joints, so that the denoiser trains on the conditioning it samples
-    # with. "kinematic": on (needs link capsules in the robot model); "auto": on for dcoda where possible, off for
-    # dmd (per-arm: augment never gives it the other arm's motion); "none" (default): the static warp, the bundled
-    # models' recipe. Not the default yet: no model trained with it has been benchmarked (building the pairs
-    # takes ~4x longer: ~30 min for the bundled recipe's 12,580 pairs on this CPU).
-    scene_motion: str = "none"
+    # with. "auto" (default): on for dcoda where the robot model has link capsules, off for dmd (per-arm: augment
+    # never gives it the other arm's motion); "kinematic": on, required; "none": the static warp. The bundled
+    # dcoda was fine-tuned so (benchmarks/results/nvs_quality.json: dcoda vs dcoda_alt, the model before);
+    # building the pairs takes longer (~4x on a CPU: the other arm's labels per pair).
+    scene_motion: str = "auto"
     num_inference_steps: int = 10
     # Encoded training pairs are cached here (default: <output_dir>/cache); share it between runs on one autoencoder.
     cache_dir: str | None = None

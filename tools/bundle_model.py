@@ -48,10 +48,19 @@ def main() -> None:
         help="training_dir is the OUT of tools/refine_bundled_decoder.sh: bundle its models and add a decoder "
         "refinement section to TRAINING.md (the denoisers' own training record stays as it was)",
     )
+    ap.add_argument(
+        "--fine-tune",
+        action="store_true",
+        help="training_dir is a `train-model --init bundled --autoencoder-steps 0` run of the dcoda denoiser: bundle "
+        "it as dcoda (the shared autoencoder is checked unchanged) and add a fine-tune paragraph to TRAINING.md",
+    )
     args = ap.parse_args()
     root = Path(args.training_dir)
     if args.refinement:
         _bundle_refinement(root, args.variants)
+        return
+    if args.fine_tune:
+        _bundle_fine_tune(root)
         return
     lines = [
         "# How the bundled models were trained",
@@ -137,6 +146,67 @@ def _bundle_refinement(root: Path, variants: list[str]) -> None:
     )
     (BUNDLED_DIR / "TRAINING.md").write_text(text)
     print(text)
+
+
+FINE_TUNE = "## Denoiser fine-tunes (dcoda; autoencoder unchanged)"
+
+
+def _bundle_fine_tune(root: Path) -> None:
+    """The dcoda denoiser trained further from the bundled one; the autoencoder must be the one dmd shares.
+
+    The previous bundled model's training record moves under ``training.base`` of the new ``model_index.json``
+    (a fine-tune's own record starts at its --init), so the history stays complete.
+    """
+    import torch
+
+    from lerobot_dcoda.models.pipeline import ModelInfo
+
+    model = SynthesisModel.from_pretrained(root)
+    training = model.info.training
+    if model.info.variant != "dcoda" or training.get("init") != "bundled":
+        raise SystemExit(f"{root} is not a dcoda fine-tune of the bundled model (variant / training.init)")
+    shared = SynthesisModel.from_pretrained("bundled:dmd", variant="dmd").autoencoder.state_dict()
+    for k, v in model.autoencoder.state_dict().items():
+        if not torch.equal(v.half(), shared[k].half()):
+            raise SystemExit(
+                f"{root}'s autoencoder differs from the bundled one ({k}): train with --autoencoder-steps 0"
+            )
+    previous = ModelInfo.read(BUNDLED_DIR / "dcoda").training
+    training["base"] = previous
+    dst = BUNDLED_DIR / "dcoda"
+    shutil.rmtree(dst)
+    model.save_pretrained(dst, half=True)
+    cfg = training["config"]
+    n = 1 + _count_fine_tunes(previous)
+    s = _summary(root / "train_log.jsonl").get("denoiser_dcoda", {})
+    nan = float("nan")
+    motion = (
+        "pairs warped with the other arm moved to its joints at t+δ (`--scene-motion kinematic`), "
+        if training.get("pair_scene_motion")
+        else ""
+    )
+    para = (
+        f"Fine-tune {n}: `train-model --variant dcoda --init bundled --autoencoder-steps 0` on the same 14 datasets, "
+        f"{motion}{training.get('pairs')} pairs, {s.get('steps')} steps, batch {cfg['batch_size']}, lr {cfg['lr']:g} "
+        f"(cosine), mixed precision {cfg.get('mixed_precision', 'no')}, {s.get('sec', 0) / 60:.0f} min of training "
+        f"at {cfg.get('num_threads') or 'default'} threads; fixed-batch loss {s.get('fixed_loss_start', nan):.3f} "
+        f"-> {s.get('fixed_loss', nan):.3f}, held-out val_psnr {s.get('val_psnr', nan):.3f} "
+        f"(warp {s.get('val_psnr_base', nan):.3f})."
+    )
+    text = (BUNDLED_DIR / "TRAINING.md").read_text()
+    body, _, total_line = text.rstrip("\n").rpartition("\n\nTotal: ")
+    if FINE_TUNE not in body:
+        body += f"\n\n{FINE_TUNE}"
+    total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
+    if total > LIMIT_MB * 1e6:
+        raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
+    text = body + f"\n\n{para}\n\nTotal: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).\n"
+    (BUNDLED_DIR / "TRAINING.md").write_text(text)
+    print(text)
+
+
+def _count_fine_tunes(training: dict) -> int:
+    return 0 if "base" not in training else 1 + _count_fine_tunes(training["base"])
 
 
 if __name__ == "__main__":

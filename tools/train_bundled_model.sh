@@ -11,7 +11,9 @@ AE_STEPS=${AE_STEPS:-4000}
 DEN_STEPS=${DEN_STEPS:-6000}
 export HF_HUB_OFFLINE=1
 source tools/bundled_data.sh  # records what is missing; sets ids, roots
-common=(--repo-ids "${ids[@]}" --roots "${roots[@]}" --cache-dir "$OUT/cache" --resume)
+# --scene-motion none: the bundled models' first training used static-warp pairs (one cache for both); the
+# bundled dcoda was then fine-tuned on scene-motion pairs (lerobot_dcoda/models/bundled/README.md, step 5)
+common=(--repo-ids "${ids[@]}" --roots "${roots[@]}" --cache-dir "$OUT/cache" --resume --scene-motion none)
 # 1. the autoencoder (both variants share it)
 $PY -m lerobot_dcoda.cli.main train-model "${common[@]}" --output-dir "$OUT/autoencoder" \
   --autoencoder-steps $AE_STEPS --denoiser-steps 0 --num-threads ${AE_THREADS:-0}
