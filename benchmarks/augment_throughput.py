@@ -79,12 +79,13 @@ def ensure_dataset(cache: Path, episodes: int) -> Path:
     return root
 
 
-def augment_in_child(src: Path, out: Path, synthesizer: str, log: Path) -> dict:
+def augment_in_child(src: Path, out: Path, synthesizer: str, log: Path, precision: str = "auto") -> dict:
     """Run ``lerobot-dcoda augment`` in a child process; its wall seconds and its own peak RSS (MB)."""
     shutil.rmtree(out, ignore_errors=True)
     shutil.rmtree(out.parent / f".{out.name}.dcoda-partial", ignore_errors=True)
     cmd = [sys.executable, "-m", "lerobot_dcoda.cli.main", "augment", "--repo-id", REPO_ID, "--root", str(src)]
     cmd += ["--output-repo-id", f"{REPO_ID}_dcoda", "--output-root", str(out), "--synthesizer", synthesizer]
+    cmd += ["--precision", precision]
     t0 = time.perf_counter()
     with log.open("w") as fh:
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
@@ -104,6 +105,8 @@ def main() -> None:
     p.add_argument("--episodes", default="10,50", help="comma-separated dataset sizes, e.g. 10,50")
     p.add_argument("--synthesizer", default="dcoda", help="default: dcoda with the bundled model")
     p.add_argument("--cache", default="/tmp/dcoda_bench_augment", help="where recorded datasets are kept for reuse")
+    p.add_argument("--precision", default="auto", help="augment --precision (learned synthesizers): auto, float32 ...")
+    p.add_argument("--results", default=None, help="JSON path (default benchmarks/results/augment_throughput.json)")
     args = p.parse_args()
     sizes = sorted({int(x) for x in args.episodes.split(",") if x.strip()})
     cache = Path(args.cache)
@@ -119,7 +122,7 @@ def main() -> None:
         record_s = time.perf_counter() - t0
         frames = int(LeRobotDatasetMetadata(REPO_ID, root=src).total_frames)
         print(f"[{n} episodes] dataset {src} ({frames} frames, ready in {record_s:.0f} s); augmenting...", flush=True)
-        res = augment_in_child(src, cache / f"out_{n}", args.synthesizer, cache / f"augment_{n}.log")
+        res = augment_in_child(src, cache / f"out_{n}", args.synthesizer, cache / f"augment_{n}.log", args.precision)
         run = {
             "episodes": n,
             "source_frames": frames,
@@ -162,6 +165,7 @@ def main() -> None:
         {
             "task": TASK,
             "synthesizer": args.synthesizer,
+            "precision": args.precision,
             "model_note": MODEL_NOTES.get(args.synthesizer, args.synthesizer),
             "episodes": largest["episodes"],
             "frames_per_s": largest["frames_per_s"],
@@ -174,6 +178,7 @@ def main() -> None:
             "config": "augment defaults (k=6, seed 0, hybrid contacts, originals + twins, video); 128 px RGB-D wrists",
             "measured_in": "child process (os.wait4 ru_maxrss); wall time includes interpreter start-up",
         },
+        path=args.results,
     )
 
 
