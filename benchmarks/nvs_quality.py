@@ -160,6 +160,8 @@ def evaluate_task(
             DTYPES[name] = str(syn.dtype).removeprefix("torch.")
     oracle = make_synthesizer("oracle")
     warmed: set[str] = set()
+    # the variants handed the other arm's kinematic motion; labels are computed only when there is one
+    movers = {n for n, s in synths.items() if n in KIN_MOTION_VARIANTS and s.uses_scene_motion}
     out: dict = {"episodes": len(eps), "by_range": {}}
     mount_iou: list[float] = []
     render_iou: list[float] = []
@@ -268,13 +270,13 @@ def evaluate_task(
                 )
                 ceiling += [psnr(images[a][i], clean.images[a][i]) for a in arms for i in range(len(rows))]
             kin_labels = kin_motions = None
-            if any(n in KIN_MOTION_VARIANTS and s.uses_scene_motion for n, s in synths.items()):
+            if movers:
                 t0 = time.perf_counter()  # only when a selected variant uses the labels
                 kin_labels, kin_motions = scene_motion.for_relabel(rel, rows, state, depth, intr)
                 secs["scene_motion"].append((time.perf_counter() - t0) / len(rows))
             results = {}
             for name, syn in synths.items():
-                moving = name in KIN_MOTION_VARIANTS and syn.uses_scene_motion
+                moving = name in movers
                 batch = SynthesisBatch(
                     dict(images),
                     dict(pert),

@@ -201,9 +201,13 @@ def test_train_model_bad_input(lift_ball_dataset, tmp_path, tiny_model):
         )
 
 
-def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path):
+def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path, monkeypatch):
     """dmd: one network per arm on the dcoda model's autoencoder; a resumed run continues from its checkpoint."""
+    from lerobot_dcoda.models import training
     from lerobot_dcoda.synthesis import make_synthesizer
+
+    # the training clock stands still: the logged seconds are pure bookkeeping here, nothing is timed
+    monkeypatch.setattr(training, "_now", lambda: 0.0)
 
     out = tmp_path / "dmd"
     common = ["--variant", "dmd", "--autoencoder", str(tiny_model), "--cache-dir", str(tiny_model / "cache")]
@@ -224,6 +228,7 @@ def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path):
     # bookkeeping, not a timing: the first run's entry is the count it checkpointed, and the resumed run's
     # continues from the (planted) checkpointed count instead of restarting at 0
     assert len(secs) == 2 and secs[0] == first and secs[1] >= 1e6
+    assert secs == [0.0, 1e6]  # with the clock frozen: exactly the checkpointed count, continued
     syn = make_synthesizer("dmd", model=str(out))
     assert syn.evals_per_pair == 6
     res = syn(_batch(lift_ball_dataset, n=2))

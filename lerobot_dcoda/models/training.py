@@ -97,6 +97,21 @@ class _LossMeter:
             self.losses = []
 
 
+def _now() -> float:
+    return time.perf_counter()
+
+
+class _TrainingClock:
+    """Seconds of training summed over --resume restarts: logged and checkpointed alike, so a resumed run
+    continues the count it checkpointed (``done``) instead of restarting at 0."""
+
+    def __init__(self, done: float = 0.0) -> None:
+        self._start = _now() - done
+
+    def seconds(self) -> float:
+        return _now() - self._start
+
+
 def _autocast(cfg: TrainModelConfig, dev: torch.device) -> torch.autocast:
     """The training forward passes under --mixed-precision bf16 (no gradient scaler needed, unlike fp16).
 
@@ -152,7 +167,7 @@ def train_autoencoder(
     crop = min(cfg.autoencoder_crop, h, w)
     log = out / "train_log.jsonl"
     bar = tqdm(total=total, initial=step, desc="autoencoder", disable=not cfg.progress)
-    t0 = time.perf_counter() - done_sec  # log seconds of training, summed over --resume restarts
+    clock = _TrainingClock(done_sec)
     meter = _LossMeter(bar, log, "autoencoder", cfg.log_every, main)
     if init is not None and step == 0 and main:  # a fine-tune's starting point, for the before / after figure
         model = accelerator.unwrap_model(ae)
@@ -186,7 +201,7 @@ def train_autoencoder(
         if (step % cfg.save_every == 0 or step == total) and main:
             model = accelerator.unwrap_model(ae)
             val = _ae_validation(model, ema, frames, val_idx, out / "samples" / f"autoencoder_{step:06d}.png")
-            sec = time.perf_counter() - t0  # logged and checkpointed alike, so a resume continues the count
+            sec = clock.seconds()
             _log(log, {"stage": "autoencoder", "step": step, "loss": loss.item(), "val_psnr": val, "sec": sec})
             ck.save(step, {"autoencoder": model}, opt, {"autoencoder": ema}, {"sec": sec})
     accelerator.wait_for_everyone()
@@ -329,7 +344,7 @@ def train_denoisers(
     if step == 0 and main:
         _log(log, {"stage": f"denoiser_{cfg.variant}", "step": 0, "fixed_loss": fixed_loss()})
     bar = tqdm(total=total, initial=step, desc=f"denoiser ({cfg.variant})", disable=not cfg.progress)
-    t0 = time.perf_counter() - done_sec  # log seconds of training, summed over --resume restarts
+    clock = _TrainingClock(done_sec)
     meter = _LossMeter(bar, log, f"denoiser_{cfg.variant}", cfg.log_every, main)
     while step < total:
         idx = train_idx[torch.randint(len(train_idx), (cfg.batch_size,), generator=gen)]
@@ -370,7 +385,7 @@ def train_denoisers(
             val = _denoiser_validation(
                 cfg, plain, emas, ae, pairs, val_idx, out / "samples" / f"denoiser_{cfg.variant}_{step:06d}.png"
             )
-            sec = time.perf_counter() - t0  # logged and checkpointed alike, so a resume continues the count
+            sec = clock.seconds()
             _log(
                 log,
                 {
