@@ -211,6 +211,24 @@ CONFIGS = {
     # succeeded 1/50 (downstream_cells/cpu_900steps/). The first config (1500 steps, 30 episodes, 1 env,
     # every feature decoded) took ~31 min per cell (downstream_cpu_1500steps.json).
     "cpu": _CPU,
+    # ACT at 64 px: the same 128 px demos and augmented sets as "cpu" (the bundled synthesis model's size), each
+    # area-downscaled for the policy; evaluation renders 128 px and downscales the same way. Measured
+    # 2026-12-17 on lift ball, none, seed 0: 0.33 s per ACT step (update 0.27, data 0.06) vs 0.63-0.75 at
+    # 128 px, so a cell trains in ~8.5 min and evaluates in 2; success 26% at 1500 steps and 24% at 3000
+    # (checkpoints of one run), vs 16% for the 128 px cell: the smaller view costs the policy nothing here,
+    # and at half the time per cell a comparison gets twice the training seeds. Masks: augment's defaults.
+    "cpu64": dataclasses.replace(
+        _CPU,
+        name="cpu64",
+        policy_image_size=64,
+        held_object_masks=True,
+        gripper_masks="auto",
+        reduced_vs_paper=[
+            *_CPU.reduced_vs_paper[:-1],
+            "ACT trains and is evaluated at 64x64 wrist images (paper 128): every set is recorded and augmented "
+            "at 128 px (the bundled synthesis model's size) and area-downscaled for the policy",
+        ],
+    ),
     # the paper's scale on a GPU: what differs from the CPU config
     "gpu": dataclasses.replace(
         _CPU,
@@ -1039,7 +1057,8 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([t, m, s, state, shared])
         print(table(rows, ["task", "method", "seed", "cell", "shared steps (cached unless 'build')"]))
         print(f"{sum(r[3] == 'todo' for r in rows)} of {len(rows)} cells to run; work dir {work}")
-        print(f"ACT: {cfg.steps} steps, batch {cfg.batch_size}, {cfg.image_size} px, policy overrides {cfg.policy}, "
+        px = f"{cfg.image_size} px" + (f" (ACT at {cfg.policy_size})" if cfg.policy_size != cfg.image_size else "")
+        print(f"ACT: {cfg.steps} steps, batch {cfg.batch_size}, {px}, policy overrides {cfg.policy}, "
               f"device {cfg.device}; eval {cfg.eval_episodes} episodes from seed {cfg.eval_seed}")  # fmt: skip
         print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
         return 0

@@ -190,8 +190,13 @@ class TrainModelConfig:
     autoencoder: str | None = None
     robot_profile: str | None = None
     # Gripper masks of the training pairs' warp: auto (the fixed-mount estimate with depth, else the render on
-    # the simulator's rig) | render | mount | none. Not hybrid: training pairs carry no contact.
+    # the simulator's rig; with --held-object-masks, what augment's auto picks) | render | mount | hybrid
+    # (augment's default on the simulator's rig: the render on contactless frames, + the fixed-mount estimate
+    # on contact-rich ones; contacts detected as augment does) | none.
     gripper_masks: str = "auto"
+    # With depth: add augment's held-object masks on the pairs' contact-rich source frames (what the grippers
+    # hold stays put in the warp, as it does in augment's and as it moves with the gripper between the frames).
+    held_object_masks: bool = False
     # Episodes held out per dataset for the validation PSNR / sample grids.
     holdout_episodes: int = 1
     autoencoder_steps: int = 4000

@@ -102,7 +102,7 @@ def test_hybrid_masks_render_the_gripper_and_add_the_fixed_mount_on_contact_fram
     assert (got[~contact] == render[~contact]).all()  # contactless: the render alone
     assert (got[contact] == (render[contact] | fixed.masks["left"][0])).all()  # contact: + the estimate
     assert (masks.for_frames("left", np.zeros(4), 4) == render).all()  # contact unknown: none
-    with pytest.raises(ValueError, match="only augment has"):
+    with pytest.raises(ValueError, match="this caller has none"):
         gripper_masks_for(prof, size, calib, True, "hybrid")
     with pytest.raises(ValueError, match="has none"):
         gripper_masks_for(prof, size, calib, False, "hybrid", contact_aware=True)
@@ -264,3 +264,35 @@ def test_warp_of_a_view_that_is_all_gripper_keeps_it() -> None:
         gripper=np.ones((16, 16), bool),
     )
     np.testing.assert_array_equal(out[0], img)
+
+
+def test_training_pairs_can_use_augments_masks_with_the_held_object_kept_fixed(lift_ball_dataset) -> None:
+    """train-model --gripper-masks hybrid --held-object-masks: the pairs' masks are augment's (render on
+    contactless frames; + fixed mount and held object on contact-rich ones), and on pairs whose source holds
+    the ball that warp comes closer to the real target frame (the ball moved with the grippers) than the
+    render-only warp, which treats the ball as scenery."""
+    from lerobot_dcoda.models.data import load_frames, relative_poses, sample_pairs, warp_pairs
+    from lerobot_dcoda.synthesis.metrics import psnr
+
+    ds = [(lift_ball_dataset.repo_id, lift_ball_dataset.root)]
+    render = load_frames(ds, holdout_episodes=1, gripper_masks="render")
+    held = load_frames(ds, holdout_episodes=1, gripper_masks="hybrid", held_object_masks=True)
+    extra = {a: (held.masks[a] & ~render.masks[a]).reshape(len(held), -1).sum(axis=1) for a in ("left", "right")}
+    for a in ("left", "right"):
+        assert (held.masks[a] | ~render.masks[a]).all(), "augment's masks include the rendered gripper"
+    grown = np.flatnonzero((extra["left"] > 50) & (extra["right"] > 50))
+    assert len(grown) >= 10, "the grasp-and-lift frames should get held pixels in both views"
+    assert (extra["left"] == 0).sum() >= 10, "contactless frames keep the render alone"
+    src, tgt = sample_pairs(held, 5, 15, 2, np.random.default_rng(0))
+    keep = np.isin(src, grown)
+    src, tgt = src[keep][:40], tgt[keep][:40]
+    pose = relative_poses(held, src, tgt)
+    plain, _ = warp_pairs(render, src, pose)
+    kept, _ = warp_pairs(held, src, pose)
+    gains = [
+        psnr(kept[i, j], held.rgb[a][tgt[i]]) - psnr(plain[i, j], held.rgb[a][tgt[i]])
+        for j, a in enumerate(("left", "right"))
+        for i in range(len(src))
+    ]
+    assert len(gains) >= 20
+    assert np.median(gains) > 1.0, np.round(gains, 2)  # measured 6.2 dB

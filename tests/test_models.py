@@ -268,13 +268,15 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path)
 def test_fine_tune_from_a_trained_model(lift_ball_dataset, tiny_model, tmp_path):
     """--init: the autoencoder, its latent scale and the residual scale stay those the denoiser was trained at.
 
-    Trained with --mixed-precision bf16 (autocast): the steps run and the losses stay finite.
+    Trained with --mixed-precision bf16 (autocast): the steps run and the losses stay finite; its pairs carry
+    augment's masks (--gripper-masks hybrid --held-object-masks true).
     """
     from lerobot_dcoda.models.pipeline import SynthesisModel
 
     out = _train(
         lift_ball_dataset, tmp_path / "ft", "--init", str(tiny_model), "--autoencoder-steps", "0",
         "--denoiser-steps", "20", "--cache-dir", str(tmp_path / "cache"), "--mixed-precision", "bf16",
+        "--gripper-masks", "hybrid", "--held-object-masks", "true",
     )  # fmt: skip
     losses = [r[k] for r in _log(out) if r["stage"] == "denoiser_dcoda" for k in ("loss", "train_loss") if k in r]
     assert losses and np.isfinite(losses).all()
@@ -290,6 +292,8 @@ def test_fine_tune_from_a_trained_model(lift_ball_dataset, tiny_model, tmp_path)
     assert any(moved)  # the denoiser was trained further
     assert ft.info.training["init"] == str(tiny_model)
     assert ft.info.training["config"]["mixed_precision"] == "bf16"
+    assert ft.info.training["config"]["held_object_masks"] is True  # augment's masks in its pairs
+    assert ft.info.training["config"]["gripper_masks"] == "hybrid"
 
 
 def test_refining_the_decoder_keeps_the_latent_space_and_the_denoisers(lift_ball_dataset, tiny_model, tmp_path):

@@ -68,7 +68,6 @@ def main() -> None:
         "From `tools/train_bundled_model.sh` (this machine: 2 CPU cores).",
         "",
     ]
-    total = 0
     for variant in args.variants:
         src = root / variant
         dst = BUNDLED_DIR / variant
@@ -77,7 +76,6 @@ def main() -> None:
             shutil.rmtree(dst)
         model.save_pretrained(dst, half=True)
         size = sum(f.stat().st_size for f in dst.rglob("*") if f.is_file())
-        total += size
         cfg = model.info.training.get("config", {})
         lines.append(f"## {variant}: {size / 1e6:.1f} MB")
         lines.append("")
@@ -95,15 +93,27 @@ def main() -> None:
                     + ", ".join(f"{k} {v:.3f}" for k, v in s.items() if k not in ("steps", "sec"))
                 )
         lines.append("")
-    total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
-    if total > LIMIT_MB * 1e6:
-        raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
-    lines.append(f"Total: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).")
+    lines.append(_total_line())
     (BUNDLED_DIR / "TRAINING.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
 REFINEMENT = "## Decoder refinements (encoder frozen)"
+
+
+def _total_line() -> str:
+    """TRAINING.md's last line: what the bundled models weigh now; refuses to bundle past the size limit."""
+    total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
+    if total > LIMIT_MB * 1e6:
+        raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
+    return f"Total: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB)."
+
+
+def _training_md_body() -> str:
+    """TRAINING.md without its Total line (each bundling step rewrites that line)."""
+    text = (BUNDLED_DIR / "TRAINING.md").read_text().rstrip("\n")
+    body, sep, _ = text.rpartition("\n\nTotal: ")
+    return body if sep else text
 
 
 def _bundle_refinement(root: Path, variants: list[str]) -> None:
@@ -120,14 +130,11 @@ def _bundle_refinement(root: Path, variants: list[str]) -> None:
     training = models["dcoda"].info.training
     n = len(training["autoencoder_refinements"])  # this refinement is the n-th of the model's history
     cfg = training["autoencoder_refinement"]["config"]
-    text = (BUNDLED_DIR / "TRAINING.md").read_text()
-    head, _, section = text.partition(REFINEMENT)
+    head, _, rest = _training_md_body().partition(REFINEMENT)
+    section, more, after = rest.partition("\n## ")  # the sections after it (the fine-tunes) stay as they are
     keep = [
         p for p in section.strip().split("\n\n") if p.startswith("Refinement ") and int(p.split()[1].rstrip(":")) < n
     ]
-    total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
-    if total > LIMIT_MB * 1e6:
-        raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
     balance = ", frames drawn evenly across the datasets" if cfg.get("balance_datasets") else ""
     keep.append(
         f"Refinement {n}: from `tools/refine_bundled_decoder.sh`, the shared autoencoder's decoder trained further "
@@ -142,7 +149,8 @@ def _bundle_refinement(root: Path, variants: list[str]) -> None:
         head.rstrip("\n")
         + f"\n\n{REFINEMENT}\n\n"
         + "\n\n".join(keep)
-        + f"\n\nTotal: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).\n"
+        + (f"\n\n## {after.rstrip()}" if more else "")
+        + f"\n\n{_total_line()}\n"
     )
     (BUNDLED_DIR / "TRAINING.md").write_text(text)
     print(text)
@@ -185,6 +193,12 @@ def _bundle_fine_tune(root: Path) -> None:
         if training.get("pair_scene_motion")
         else ""
     )
+    if cfg.get("held_object_masks") or cfg.get("gripper_masks") == "hybrid":
+        motion += (
+            f"with augment's masks (`--gripper-masks {cfg.get('gripper_masks')} --held-object-masks "
+            f"{str(bool(cfg.get('held_object_masks'))).lower()}`: contacts detected, what the grippers hold kept "
+            "fixed), "
+        )
     para = (
         f"Fine-tune {n}: `train-model --variant dcoda --init bundled --autoencoder-steps 0` on the same 14 datasets, "
         f"{motion}{training.get('pairs')} pairs, {s.get('steps')} steps, batch {cfg['batch_size']}, lr {cfg['lr']:g} "
@@ -193,14 +207,10 @@ def _bundle_fine_tune(root: Path) -> None:
         f"-> {s.get('fixed_loss', nan):.3f}, held-out val_psnr {s.get('val_psnr', nan):.3f} "
         f"(warp {s.get('val_psnr_base', nan):.3f})."
     )
-    text = (BUNDLED_DIR / "TRAINING.md").read_text()
-    body, _, total_line = text.rstrip("\n").rpartition("\n\nTotal: ")
+    body = _training_md_body()
     if FINE_TUNE not in body:
         body += f"\n\n{FINE_TUNE}"
-    total = sum(f.stat().st_size for f in BUNDLED_DIR.rglob("*") if f.is_file())
-    if total > LIMIT_MB * 1e6:
-        raise SystemExit(f"bundled models take {total / 1e6:.1f} MB > {LIMIT_MB} MB")
-    text = body + f"\n\n{para}\n\nTotal: {total / 1e6:.1f} MB (limit {LIMIT_MB} MB).\n"
+    text = body + f"\n\n{para}\n\n{_total_line()}\n"
     (BUNDLED_DIR / "TRAINING.md").write_text(text)
     print(text)
 

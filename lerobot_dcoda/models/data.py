@@ -63,14 +63,28 @@ def load_frames(
     robot_profile: str | None = None,
     max_episodes: int | None = None,
     gripper_masks: str = "auto",
+    held_object_masks: bool = False,
+    contact_method: str = "hybrid",
 ) -> WristFrames:
-    """Decode the wrist cameras (and depth) of every episode of ``datasets`` (``(repo_id, root)`` pairs)."""
+    """Decode the wrist cameras (and depth) of every episode of ``datasets`` (``(repo_id, root)`` pairs).
+
+    ``gripper_masks="hybrid"`` / ``held_object_masks``: the masks augment samples with, so that the denoiser
+    trains on the conditioning it will see. Both need each frame's contact, detected here with
+    ``contact_method`` as augment detects it (its default, hybrid): the rendered gripper on contactless frames,
+    plus the fixed mount's estimate and (with ``held_object_masks``) whatever the grippers hold on the
+    contact-rich ones. Between the frames of a pair a held object moves with the gripper, so keeping it fixed
+    in the warp is also what the target frame shows.
+    """
+    from ..contacts import get_method
     from ..contacts.base import ContactInputs
     from ..dataset.reader import open_source
     from ..robots.kinematics import BimanualKinematics
     from ..robots.profile import profile_for_robot_type
+    from ..synthesis.base import Intrinsics
     from ..synthesis.masks import gripper_masks_for
+    from ..synthesis.masks import held_object_masks as held_masks
 
+    contact_aware = gripper_masks == "hybrid" or held_object_masks
     rgb: dict[str, list] = {a: [] for a in ARMS}
     depth: dict[str, list] = {a: [] for a in ARMS}
     cam: dict[str, list] = {a: [] for a in ARMS}
@@ -103,7 +117,20 @@ def load_frames(
         decoded = [src.read_episode(i) for i in eps]
         calib = [ContactInputs.from_episode(ep, fps=float(src.fps)) for ep in decoded[:3]] if decoded else []
         h0 = decoded[0].left_rgb.shape[1] if decoded else 0
-        mount = gripper_masks_for(profile, h0, calib, src.layout.has_depth, gripper_masks) if decoded else None
+        mount = (
+            gripper_masks_for(profile, h0, calib, src.layout.has_depth, gripper_masks, contact_aware=contact_aware)
+            if decoded
+            else None
+        )
+        if held_object_masks and not src.layout.has_depth:
+            raise ValueError(
+                f"--held-object-masks finds held objects in wrist depth, but {repo_id} has none; "
+                "train without it (--held-object-masks false)."
+            )
+        detector = None
+        if contact_aware and mount is not None:
+            detector = get_method(contact_method)
+            detector.fit(calib)
         for j, ep in enumerate(decoded):
             st = np.asarray(ep.state, np.float64)
             if not np.isfinite(st).all():
@@ -112,6 +139,10 @@ def load_frames(
             poses = kin.camera_poses(st)
             images = {"left": ep.left_rgb, "right": ep.right_rgb}
             h, w = images["left"].shape[1:3]
+            # either arm touching the object makes a frame contact-rich, as augment decides
+            rich = None
+            if detector is not None:
+                rich = detector.detect(ContactInputs.from_episode(ep, fps=float(src.fps))).combined
             if size is None:
                 size = (h, w)
             elif size != (h, w):
@@ -129,7 +160,21 @@ def load_frames(
                 opening = None if arm_p.gripper_state_index is None else st[:, arm_p.gripper_state_index]
                 if mount is not None:
                     d = (ep.left_depth if a == "left" else ep.right_depth) if src.layout.has_depth else None
-                    masks[a].append(mount.for_frames(a, opening, len(ep), depth=d))
+                    if hasattr(mount, "with_mount"):  # contact-aware (hybrid)
+                        grip, fixed = mount.with_mount(a, opening, len(ep), d, rich)
+                    else:
+                        grip = fixed = mount.for_frames(a, opening, len(ep), depth=d)
+                    if held_object_masks and rich is not None and rich.any():
+                        k = Intrinsics.from_any(arm_p.wrist_camera.intrinsics, w, h).scaled_to(w, h).matrix
+                        grip = grip | held_masks(
+                            np.asarray(d, np.float32).reshape(len(ep), h, w),
+                            images[a],
+                            rich,
+                            fixed,
+                            camera_poses=poses[a],
+                            intrinsics=k,
+                        )
+                    masks[a].append(grip)
                 else:
                     masks[a].append(np.zeros((len(ep), h, w), bool))
                 intrinsics[a] = dict(arm_p.wrist_camera.intrinsics)

@@ -500,6 +500,7 @@ def _pairs_cache(cfg: TrainModelConfig, ae: WristAutoencoder, out: Path, scene_m
                 cfg.holdout_episodes,
                 cfg.gripper_masks,
                 *([scene_motion] if scene_motion else []),  # static-warp caches keep their keys
+                *(["held"] if cfg.held_object_masks else []),
             ]
         ).encode()
     )
@@ -545,6 +546,7 @@ def train_model(cfg: TrainModelConfig) -> Path:
         holdout_episodes=cfg.holdout_episodes,
         robot_profile=cfg.robot_profile,
         gripper_masks=cfg.gripper_masks,
+        held_object_masks=cfg.held_object_masks,
     )
     init, init_encoder = None, {}
     if cfg.init:

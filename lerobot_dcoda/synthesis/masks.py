@@ -519,8 +519,9 @@ def gripper_masks_for(
 ) -> GripperMasks | ContactAwareMasks | None:
     """The gripper masks a dataset's synthesis uses (``augment --gripper-masks``, ``train-model``).
 
-    ``contact_aware``: the caller knows each frame's contact (augment), so it can use
-    :class:`ContactAwareMasks`; train-model's pairs carry no contact and get a fixed mask per opening.
+    ``contact_aware``: the caller knows each frame's contact (augment; train-model with ``--gripper-masks
+    hybrid`` or ``--held-object-masks``, which detect it), so it can use :class:`ContactAwareMasks`; otherwise
+    a fixed mask per opening.
 
     ``auto``: with wrist depth, ``hybrid`` (for a contact-aware caller on the simulator's rig) or else the
     fixed-mount estimate (``calib``: the calibration episodes' ``ContactInputs``); without depth, the
@@ -541,8 +542,8 @@ def gripper_masks_for(
         raise ValueError(f"gripper masks must be one of {', '.join(GRIPPER_MASK_MODES)}, not {mode!r}")
     if mode == "hybrid" and not contact_aware:
         raise ValueError(
-            "--gripper-masks hybrid needs each frame's contact, which only augment has; train-model uses "
-            "auto (the fixed-mount estimate with depth), mount or render."
+            "--gripper-masks hybrid needs each frame's contact; this caller has none: use auto (the fixed-mount "
+            "estimate with depth), mount or render."
         )
     if mode in ("mount", "hybrid") and not has_depth:
         raise ValueError(
