@@ -28,7 +28,9 @@ JSON and the chart show the finished cells and mark the missing ones.
 
 Configs: ``cpu`` is sized for the 2-core development machine (the issue asks <= 20 minutes per cell; each
 cell's train and eval seconds are in the JSON's ``cells``; what is reduced vs the paper is printed and stored in
-the JSON under ``config.reduced_vs_paper``); ``gpu`` is the paper's scale
+the JSON under ``config.reduced_vs_paper``); ``cpu64`` is ``cpu`` with ACT trained and evaluated at 64 px (the
+same 128 px demos and augmented sets, area-downscaled: about half the time per cell, so twice the training
+seeds per sitting; its summary is downstream_cpu64.json); ``gpu`` is the paper's scale
 (100 demos, 128 px, the ACT hyperparameters of ``policies/``) for a GPU machine; ``benchmarks/downstream_gpu.sh``
 runs a 10-minute slice of it.
 

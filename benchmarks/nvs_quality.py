@@ -86,6 +86,8 @@ VARIANTS = {
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
 # dcoda with one setting changed, augment's masks (see main for what each changes)
 DCODA_ABLATIONS = ("dcoda_full", "dcoda_1step", "dcoda_4step", "dcoda_nomotion", "dcoda_fp32", "dcoda_alt")
+# dmd with one setting changed: the same number of DDIM steps as a dcoda ablation, for a like-for-like comparison
+DMD_ABLATIONS = ("dmd_1step",)
 MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_noheld"}
 RENDER_MASK_VARIANTS = {"warp_rendermask"}
 HELD_MASK_VARIANTS = {
@@ -93,11 +95,11 @@ HELD_MASK_VARIANTS = {
     "warp_mountheld": "mount",
     "warp_hybridmask": "hybrid",
     "warp_kinmotion": "hybrid",
-    **{v: "hybrid" for v in (*LEARNED, *DCODA_ABLATIONS)},
+    **{v: "hybrid" for v in (*LEARNED, *DCODA_ABLATIONS, *DMD_ABLATIONS)},
 }
 # Variants handed the other arm's kinematic motion (synthesis.scene_motion), as augment hands it to every
 # synthesizer that uses it; dmd gets it too and ignores it (per-arm, DmdConfig.scene_motion False).
-KIN_MOTION_VARIANTS = {"warp_kinmotion", *LEARNED, *DCODA_ABLATIONS, "dcoda_noheld"}
+KIN_MOTION_VARIANTS = {"warp_kinmotion", *LEARNED, *DCODA_ABLATIONS, *DMD_ABLATIONS, "dcoda_noheld"}
 EVALS: dict[str, int] = {}
 DTYPES: dict[str, str] = {}  # the learned variants' network precision
 # The grid's columns (between source and oracle): the baselines and the learned models at augment's defaults.
@@ -403,6 +405,8 @@ def main() -> None:
         # the joint model without the other arm's kinematic motion: what the network's cross-arm attention
         # alone buys over dmd
         VARIANTS["dcoda_nomotion"] = ("dcoda", {"model": args.dcoda_model, "scene_motion": False})
+    if args.dmd_model:  # the per-arm baseline at the step counts dcoda is measured at
+        VARIANTS["dmd_1step"] = ("dmd", {"model": args.dmd_model, "num_inference_steps": 1})
 
     if args.alt_dcoda_model:  # another dcoda model (a fine-tune) side by side, everything else as dcoda
         VARIANTS["dcoda_alt"] = ("dcoda", {"model": args.alt_dcoda_model})
