@@ -861,6 +861,59 @@ def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
     return {"success": success, "success_seeds": seeds_of, "missing": missing, "cells": cells, "shared_steps": shared}
 
 
+def paired(success: dict, seeds_of: dict, episodes: int, base: str = "none") -> dict:
+    """Each method's success minus ``base``'s, per task, on the training seeds both have.
+
+    Cells of one seed share the evaluation seeds and the ACT seed, so the per-seed difference is the
+    comparison; a mean of unpaired cells would mix seed luck into it. Two noise figures go with it, in
+    points: ``se_seeds`` from the spread of the paired differences (None below 2 seeds), and ``se_eval``,
+    the binomial standard error of the difference that the finite evaluation alone leaves (at 50 episodes
+    a 20 % cell is +-5.7 points by itself): a gap below ~2 of either is not a finding.
+    """
+    out: dict = {}
+    for task, methods in success.items():
+        if base not in methods:
+            continue
+        ref = dict(zip(seeds_of[task][base], methods[base], strict=True))
+        for method, rates in methods.items():
+            own = dict(zip(seeds_of[task][method], rates, strict=True))
+            common = sorted(set(own) & set(ref))
+            if method == base or not common:
+                continue
+            diffs = [100 * (own[s] - ref[s]) for s in common]
+            pm, pb = (statistics.fmean(d[s] for s in common) for d in (own, ref))
+            se_eval = 100 * ((pm * (1 - pm) + pb * (1 - pb)) / (episodes * len(common))) ** 0.5
+            out.setdefault(task, {})[method] = {
+                "seeds": common,
+                "diff": diffs,
+                "mean": statistics.fmean(diffs),
+                "se_seeds": statistics.stdev(diffs) / len(diffs) ** 0.5 if len(diffs) > 1 else None,
+                "se_eval": se_eval,
+            }
+    return out
+
+
+def target(success: dict, seeds_of: dict, episodes: int, tasks: list[str]) -> dict:
+    """The issue's target, on the tasks where dcoda has paired cells with both none and dmd.
+
+    Each gap is paired on its own seeds (dcoda - dmd on the seeds those two share), not a difference of
+    two gaps measured on different seeds.
+    """
+    vs_none, vs_dmd = paired(success, seeds_of, episodes), paired(success, seeds_of, episodes, base="dmd")
+    done = [t for t in tasks if "dcoda" in vs_none.get(t, {}) and "dcoda" in vs_dmd.get(t, {})]
+    if not done:
+        return {"tasks": [], "met": None}
+    gain = statistics.fmean(vs_none[t]["dcoda"]["mean"] for t in done)
+    over_dmd = statistics.fmean(vs_dmd[t]["dcoda"]["mean"] for t in done)
+    return {
+        "tasks": done,
+        "dcoda_minus_none": gain,
+        "dcoda_minus_dmd": over_dmd,
+        "met": gain >= 10 and over_dmd >= 0,
+        "complete": done == list(tasks),
+    }
+
+
 def widened(cfg: BenchConfig, ledger: Path) -> BenchConfig:
     """``cfg`` with its tasks, methods and seeds widened to every cell the ledger holds for this config.
 
@@ -903,6 +956,27 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     if cell_s:
         print(f"cell time (train + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
               f"max {max(cell_s) / 60:.1f} min")  # fmt: skip
+    vs = paired(success, data["success_seeds"], cfg.eval_episodes)
+    if vs:
+        print("\npoints vs none on the same training seeds: mean (± se over seeds; ± se of the evaluation alone)")
+        methods = [m for m in cfg.methods if m != "none"]
+        vrows = []
+        for task in cfg.tasks:
+            row = [task]
+            for m in methods:
+                v = vs.get(task, {}).get(m)
+                seeds = "" if v is None or v["se_seeds"] is None else f" ± {v['se_seeds']:.1f}"
+                row.append("—" if v is None else f"{v['mean']:+.1f}{seeds}; ±{v['se_eval']:.1f} ({len(v['seeds'])})")
+            vrows.append(row)
+        print(table(vrows, ["task"] + methods))
+    goal = target(success, data["success_seeds"], cfg.eval_episodes, cfg.tasks)
+    if goal["tasks"]:
+        print(
+            f"target (dcoda >= none + 10 and >= dmd, mean over {', '.join(goal['tasks'])}): "
+            f"dcoda - none {goal['dcoda_minus_none']:+.1f}, dcoda - dmd {goal['dcoda_minus_dmd']:+.1f} points: "
+            + ("met" if goal["met"] else "not met")
+            + ("" if goal["complete"] else " (not every task done)")
+        )
     print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
     payload = {
         **data,
@@ -914,6 +988,8 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
         "work_dir": str(work),
         "ledger": str(ledger),
         "table": rows,
+        "vs_none": vs,
+        "target": goal,
     }
     write_result("downstream", payload, path=results_path)
     if plot_path is not None:

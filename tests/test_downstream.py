@@ -280,3 +280,26 @@ def test_every_variants_augment_flags_parse_into_a_valid_config():
         assert cfg.synthesizer == synthesizer
     nomove = parse(AugmentConfig, [*base, *mod.VARIANTS["identity_nomove"][1]], prog="augment")
     assert nomove.max_translation <= 1e-4 and float(nomove.rotation_bound) == 0.0
+
+
+def test_gaps_are_paired_on_the_training_seeds_both_methods_have():
+    """dcoda - none is taken seed by seed on the seeds both ran (a seed only one method ran does not count),
+    with its seed spread and the evaluation's binomial noise; the target pairs dcoda with dmd on their own
+    shared seeds."""
+    ds = _load()
+    success = {"t": {"none": [0.2, 0.4], "dcoda": [0.6, 0.4, 1.0], "dmd": [0.2]}}
+    seeds_of = {"t": {"none": [0, 1], "dcoda": [0, 1, 2], "dmd": [1]}}
+    vs = ds.paired(success, seeds_of, episodes=50)
+    dcoda = vs["t"]["dcoda"]
+    assert dcoda["seeds"] == [0, 1] and dcoda["diff"] == pytest.approx([40.0, 0.0])
+    assert dcoda["mean"] == pytest.approx(20.0) and dcoda["se_seeds"] == pytest.approx(20.0)
+    # pooled rates 0.5 and 0.3 over 2 x 50 episodes each
+    assert dcoda["se_eval"] == pytest.approx(100 * ((0.25 + 0.21) / 100) ** 0.5)
+    assert vs["t"]["dmd"]["seeds"] == [1] and vs["t"]["dmd"]["se_seeds"] is None
+    goal = ds.target(success, seeds_of, 50, ["t", "u"])
+    assert goal["tasks"] == ["t"] and not goal["complete"]
+    assert goal["dcoda_minus_none"] == pytest.approx(20.0) and goal["dcoda_minus_dmd"] == pytest.approx(20.0)
+    assert goal["met"] is True
+    success["t"]["dmd"] = [0.8]  # dmd ahead on the seed they share: the target is not met
+    assert ds.target(success, seeds_of, 50, ["t"])["met"] is False
+    assert ds.target({"t": {"none": [0.1]}}, {"t": {"none": [0]}}, 50, ["t"]) == {"tasks": [], "met": None}
