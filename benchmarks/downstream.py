@@ -36,7 +36,9 @@ runs a 10-minute slice of it.
 
 Writes benchmarks/results/downstream.json (``success``: task -> method -> per-seed success rates in [0, 1] of the
 finished cells, ``success_seeds`` the matching seeds, ``missing`` the unfinished cells, ``cells`` the per-cell
-details, ``config``, machine info) and benchmarks/results/downstream.png (bar chart, mean ± std over seeds).
+details, ``vs_none`` each method's gap to ``none`` paired by training seed with its noise, ``target`` the
+issue's target on those gaps, ``config``, machine info) and benchmarks/results/downstream.png (bar chart, mean ±
+std over seeds).
 """
 
 from __future__ import annotations
