@@ -30,7 +30,9 @@ Configs: ``cpu`` is sized for the 2-core development machine (the issue asks <= 
 cell's train and eval seconds are in the JSON's ``cells``; what is reduced vs the paper is printed and stored in
 the JSON under ``config.reduced_vs_paper``); ``cpu64`` is ``cpu`` with ACT trained and evaluated at 64 px (the
 same 128 px demos and augmented sets, area-downscaled: about half the time per cell, so twice the training
-seeds per sitting; its summary is downstream_cpu64.json); ``gpu`` is the paper's scale
+seeds per sitting; its summary is downstream_cpu64.json); ``cpu64te`` evaluates cpu64's trained cells again with
+ACT's temporal ensembling (a query every control step; no training: it shares cpu64's work dir); ``gpu`` is the
+paper's scale
 (100 demos, 128 px, the ACT hyperparameters of ``policies/``) for a GPU machine; ``benchmarks/downstream_gpu.sh``
 runs a 10-minute slice of it.
 
@@ -153,6 +155,12 @@ class BenchConfig:
     # the same way. Measured on 2 cores, ACT dim 256, batch 8: 0.52 s per step at 64 px (update 0.41, data
     # 0.10) vs ~0.75 at 128 px: the backbone is not most of a step, so 64 px buys ~1.4x the steps, not 4x.
     policy_image_size: int = 0
+    # Overrides of the trained policy's config at evaluation only (lerobot-eval's --policy.<key>), e.g. ACT's
+    # temporal ensembling: the same checkpoints, executed differently, so a config that differs from another
+    # only here re-evaluates that config's trained cells (work_name) instead of training them again.
+    eval_policy: dict = dataclasses.field(default_factory=dict)
+    # the config whose work dir (demos, augmented sets, trained cells) this one shares ("": its own)
+    work_name: str = ""
 
     @property
     def policy_size(self) -> int:
@@ -231,6 +239,24 @@ CONFIGS = {
             *_CPU.reduced_vs_paper[:-1],
             "ACT trains and is evaluated at 64x64 wrist images (paper 128): every set is recorded and augmented "
             "at 128 px (the bundled synthesis model's size) and area-downscaled for the policy",
+        ],
+    ),
+    # cpu64's trained cells, executed with ACT's temporal ensembling (the ACT paper's inference: a policy query
+    # every control step, each step's action the exponentially weighted mean of every chunk predicting it,
+    # coefficient 0.01 as there) instead of open-loop chunks of 10 actions. Evaluation only: it asks whether
+    # the run-to-run spread of cpu64 (0 vs 26% for one method between training seeds) is in how a chunked
+    # policy executes, and whether the methods' order holds under the smoother controller.
+    "cpu64te": dataclasses.replace(
+        _CPU,
+        name="cpu64te",
+        work_name="cpu64",
+        policy_image_size=64,
+        held_object_masks=True,
+        gripper_masks="auto",
+        eval_policy={"n_action_steps": 1, "temporal_ensemble_coeff": 0.01},
+        reduced_vs_paper=[
+            *_CPU.reduced_vs_paper[:-1],
+            "ACT trains and is evaluated at 64x64 wrist images (paper 128), as cpu64 (its trained cells reused)",
         ],
     ),
     # the paper's scale on a GPU: what differs from the CPU config
@@ -619,7 +645,7 @@ def policy_file(cfg: BenchConfig, work: Path, task: str) -> Path:
     return path
 
 
-EVAL_SETTINGS = ("eval_episodes", "eval_seed")
+EVAL_SETTINGS = ("eval_episodes", "eval_seed", "eval_policy")
 
 
 def training_settings(settings: dict) -> dict:
@@ -645,6 +671,7 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
         **mask_settings(cfg, synthesizer_of(method)),
         **({"policy_image_size": cfg.policy_size} if cfg.policy_size != cfg.image_size else {}),
+        **({"eval_policy": dict(cfg.eval_policy)} if cfg.eval_policy else {}),
     }
 
 
@@ -755,6 +782,7 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     )  # fmt: skip
     if cfg.policy_size != cfg.image_size:  # the pixels the policy was trained on: a large render, downscaled
         cmd += ["--wrist-render-size", str(cfg.image_size)]
+    cmd += [f"--policy.{k}={json.dumps(v)}" for k, v in cfg.eval_policy.items()]  # passed on to lerobot-eval
     run_logged(cmd, cdir / "eval.log")
     info = json.loads((out / "eval_info.json").read_text())
     overall = info.get("overall", info)
@@ -1063,6 +1091,9 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
     if args.policy:
         cfg.policy = {**cfg.policy, **json.loads(args.policy)}
         changed.append(f"policy={args.policy}")
+    if args.eval_policy:
+        cfg.eval_policy = {**cfg.eval_policy, **json.loads(args.eval_policy)}
+        changed.append(f"eval_policy={args.eval_policy}")
     if changed:  # the stored config says the numbers are not the named config's
         cfg.reduced_vs_paper = cfg.reduced_vs_paper + [f"overridden on the command line: {', '.join(changed)}"]
     bad = [m for m in cfg.methods if m not in METHODS]
@@ -1096,12 +1127,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy-image-size", type=int, help="wrist size ACT trains and is evaluated at (0: image size)")
     p.add_argument("--batch-size", type=int, help="ACT batch size")
     p.add_argument("--policy", help="JSON overrides of the ACT policy section, e.g. '{\"dim_model\": 128}'")
+    p.add_argument(
+        "--eval-policy",
+        help="JSON overrides of the policy at evaluation only (training reused), e.g. "
+        '\'{"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}\'',
+    )
     p.add_argument("--fine-tune-steps", type=int, help="train-model denoiser steps on the demos; 0 = bundled as is")
     p.add_argument("--save-freq", type=int, help="ACT checkpoint interval (what an interrupted cell resumes from)")
     p.add_argument("--augment-workers", type=int, help="parallel augment shards")
     p.add_argument("--num-workers", type=int, help="lerobot-train dataloader workers")
     p.add_argument("--device", help="cpu or cuda")
-    p.add_argument("--work-dir", help="default: outputs/downstream/<config>")
+    p.add_argument("--work-dir", help="default: outputs/downstream/<config> (cpu64te: cpu64's)")
     p.add_argument("--results", help="the JSON summary (default: benchmarks/results/downstream[_<config>].json)")
     p.add_argument("--plot", help="the bar chart ('' for none; default: beside the default results)")
     p.add_argument(
@@ -1117,7 +1153,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cfg = make_config(args)
-    work = Path(args.work_dir or REPO / "outputs" / "downstream" / cfg.name).resolve()
+    work = Path(args.work_dir or REPO / "outputs" / "downstream" / (cfg.work_name or cfg.name)).resolve()
     # the cpu config's summary is downstream.json (the issue's); another config's is downstream_<name>.json
     stem = "downstream" if cfg.name == "cpu" else f"downstream_{cfg.name}"
     results = Path(args.results) if args.results else RESULTS / f"{stem}.json"

@@ -99,6 +99,16 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert res["n_episodes"] == 2 and res["training_reused"]
     assert (cell / "train.log").read_bytes() == log_before
 
+    # other execution only (ACT's temporal ensembling at evaluation): evaluated again, not trained again, and
+    # lerobot-eval really ran the policy with the overrides (its logged config says so)
+    te = more + ["--eval-policy", json.dumps({"n_action_steps": 1, "temporal_ensemble_coeff": 0.01})]
+    assert ds.main(te) == 0
+    res = json.loads((cell / "result.json").read_text())
+    assert res["training_reused"] and res["settings"]["eval_policy"]["temporal_ensemble_coeff"] == 0.01
+    assert (cell / "train.log").read_bytes() == log_before
+    log = (cell / "eval.log").read_text()
+    assert "'temporal_ensemble_coeff': 0.01" in log and "'n_action_steps': 1," in log
+
 
 def test_small_policy_view_and_duplicate_control(tmp_path):
     """A policy smaller than the recordings trains on area-downscaled PNG frames and is evaluated on a large
