@@ -72,6 +72,9 @@ METHODS = (
     *("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data"),  # the issue's
     *("dcoda_paper_rot", "identity_small", "identity_nomove", "duplicate"),  # diagnostics: VARIANTS, Task.duplicate
 )
+# What a config runs unless --methods says otherwise: the diagnostics answer one question each and are asked
+# for by name; a default run of them would add 4 x 9 cells that the issue does not need.
+ISSUE_METHODS = METHODS[:7]
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
 # +-0.5 rad contactless rotation bound instead of the code's +-0.5 deg default (issue 3 asks the default to be
@@ -175,7 +178,7 @@ PAPER = (
 _CPU = BenchConfig(
     name="cpu",
     tasks=["coordinated_lift_ball", "coordinated_lift_tray", "dual_push_buttons"],
-    methods=list(METHODS),
+    methods=list(ISSUE_METHODS),
     seeds=[0, 1, 2],
     demos=10,
     image_size=128,
@@ -1117,7 +1120,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", choices=sorted(CONFIGS), default="cpu")
     p.add_argument("--tasks", help="comma-separated; default: the config's")
-    p.add_argument("--methods", help=f"comma-separated from {','.join(METHODS)}; default: all")
+    p.add_argument(
+        "--methods", help=f"comma-separated from {','.join(METHODS)}; default: the issue's {','.join(ISSUE_METHODS)}"
+    )
     p.add_argument("--seeds", help="comma-separated ACT training seeds; default 0,1,2")
     p.add_argument("--demos", type=int, help="training demos per task")
     p.add_argument("--steps", type=int, help="ACT training steps (every method alike)")
@@ -1178,8 +1183,8 @@ def main(argv: list[str] | None = None) -> int:
               f"device {cfg.device}; eval {cfg.eval_episodes} episodes from seed {cfg.eval_seed}")  # fmt: skip
         print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
         return 0
-    if args.report_only:
-        report(cfg, work, results, plot_path, ledger)
+    if args.report_only:  # every cell the ledger holds for this config, as at the end of a run
+        report(widened(cfg, ledger), work, results, plot_path, ledger)
         return 0
 
     work.mkdir(parents=True, exist_ok=True)

@@ -175,14 +175,16 @@ def test_partial_results_are_reported(tmp_path, capsys):
     assert data["success_seeds"]["coordinated_lift_ball"]["none"] == [0, 1]
     assert not data["complete"]
     assert {"task": "coordinated_lift_ball", "method": "dmd", "seed": 0} in data["missing"]
-    assert len(data["missing"]) == 3 * len(ds.METHODS) * 3 - 3
+    # the issue's seven methods are due; the diagnostics, never run here, are neither columns nor missing
+    assert len(data["missing"]) == 3 * len(ds.ISSUE_METHODS) * 3 - 3 and len(ds.ISSUE_METHODS) == 7
+    assert data["methods"] == ["none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data"]
     out = capsys.readouterr().out
     assert "30.0 ± 10.0 (2/3)" in out and "60.0 ± 0.0 (1/3)" in out and "—" in out
     assert math.isclose(data["cells"][0]["success_rate"], 0.2)
 
     assert ds.main(["--work-dir", str(work), "--results", str(results), "--dry-run"]) == 0
     listing = capsys.readouterr().out
-    n = 3 * len(ds.METHODS) * 3
+    n = 3 * len(ds.ISSUE_METHODS) * 3
     assert f"{n - 3} of {n} cells to run" in listing
 
 
