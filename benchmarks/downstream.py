@@ -46,12 +46,14 @@ std over seeds).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import fcntl
 import json
 import os
 import re
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -294,13 +296,36 @@ def log(msg: str) -> None:
     print(f"[downstream {time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
 
-def run_logged(cmd: list[str], logfile: Path, env: dict | None = None) -> None:
-    """Run a child with its output in ``logfile``; raise with the log's tail on failure (the cell stays unfinished)."""
+def _kill_group(proc: subprocess.Popen) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+
+
+def run_logged(cmd: list[str], logfile: Path, env: dict | None = None, timeout: float | None = None) -> None:
+    """Run a child with its output in ``logfile``; raise with the log's tail on failure (the cell stays unfinished).
+
+    ``timeout``: seconds, after which the child's whole process group is killed and the call fails. A vector-env
+    worker that dies natively (a MuJoCo worker once aborted on heap corruption) leaves lerobot-eval waiting on
+    its pipe forever with idle cores; without a limit one such cell stalls a run of many hours.
+    """
     logfile.parent.mkdir(parents=True, exist_ok=True)
     with logfile.open("a") as fh:
         fh.write(f"\n$ {' '.join(cmd)}\n")
         fh.flush()
-        rc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}).returncode
+        # own session: the env workers lerobot-eval forks are killed with it
+        proc = subprocess.Popen(
+            cmd, stdout=fh, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}, start_new_session=True
+        )
+        try:
+            rc = proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            _kill_group(proc)
+            what = f"{' '.join(cmd[:6])} ...; log {logfile}"
+            raise RuntimeError(f"timed out after {timeout:.0f} s (killed): {what}") from None
+        except BaseException:  # interrupted: leave no orphaned workers behind
+            _kill_group(proc)
+            raise
     if rc != 0:
         raise RuntimeError(f"exit {rc}: {' '.join(cmd[:6])} ...; log {logfile}:\n{logfile.read_text()[-3000:]}")
 
@@ -786,7 +811,18 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     if cfg.policy_size != cfg.image_size:  # the pixels the policy was trained on: a large render, downscaled
         cmd += ["--wrist-render-size", str(cfg.image_size)]
     cmd += [f"--policy.{k}={json.dumps(v)}" for k, v in cfg.eval_policy.items()]  # passed on to lerobot-eval
-    run_logged(cmd, cdir / "eval.log")
+    # Normal: 3-5 s per episode here. A hung or crashed evaluation is killed and run once more; the same seeds,
+    # so the retry measures the same episodes.
+    limit = 300 + 30 * cfg.eval_episodes
+    for attempt in (1, 2):
+        try:
+            run_logged(cmd, cdir / "eval.log", timeout=limit)
+            break
+        except RuntimeError as err:
+            if attempt == 2:
+                raise
+            log(f"  evaluation failed ({str(err).splitlines()[0][:120]}); evaluating once more")
+            shutil.rmtree(out, ignore_errors=True)
     info = json.loads((out / "eval_info.json").read_text())
     overall = info.get("overall", info)
     successes = [bool(x) for t in info.get("per_task") or [] for x in (t.get("metrics") or {}).get("successes", [])]

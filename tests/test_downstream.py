@@ -315,3 +315,33 @@ def test_gaps_are_paired_on_the_training_seeds_both_methods_have():
     success["t"]["dmd"] = [0.8]  # dmd ahead on the seed they share: the target is not met
     assert ds.target(success, seeds_of, 50, ["t"])["met"] is False
     assert ds.target({"t": {"none": [0.1]}}, {"t": {"none": [0]}}, 50, ["t"]) == {"tasks": [], "met": None}
+
+
+def test_a_hung_child_is_killed_with_its_workers(tmp_path):
+    """A child whose worker hangs (as lerobot-eval did when a MuJoCo env worker died) must not stall the run:
+    after the timeout the whole process group goes, grandchildren included, and the cell fails."""
+    import time
+
+    ds = _load()
+    pid_file = tmp_path / "worker.pid"
+    hang = ["bash", "-c", f"sleep 300 & echo $! > {pid_file}; wait"]
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match="timed out after 2 s"):
+        ds.run_logged(hang, tmp_path / "hang.log", timeout=2)
+    assert time.monotonic() - t0 < 30
+    worker = int(pid_file.read_text())
+
+    def alive(pid: int) -> bool:  # a killed orphan may linger as a zombie until init reaps it: that is dead
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    deadline = time.monotonic() + 10
+    while alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not alive(worker)  # the grandchild is gone too
+    ds.run_logged(["bash", "-c", "echo fine"], tmp_path / "ok.log", timeout=30)  # a quick child is unaffected
+    assert "fine" in (tmp_path / "ok.log").read_text()
+    with pytest.raises(RuntimeError, match="exit 3"):
+        ds.run_logged(["bash", "-c", "exit 3"], tmp_path / "bad.log", timeout=30)
