@@ -70,13 +70,13 @@ from lerobot_dcoda.dataset.writer import write_json  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 POLICY_TEMPLATE = REPO / "policies" / "act_dcoda_chunk15.yaml"
+# What a config runs unless --methods says otherwise: the issue's methods. The diagnostics answer one question
+# each and are asked for by name; a default run of them would add 4 x 9 cells that the issue does not need.
+ISSUE_METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data")
 METHODS = (
-    *("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data"),  # the issue's
+    *ISSUE_METHODS,
     *("dcoda_paper_rot", "identity_small", "identity_nomove", "duplicate"),  # diagnostics: VARIANTS, Task.duplicate
 )
-# What a config runs unless --methods says otherwise: the diagnostics answer one question each and are asked
-# for by name; a default run of them would add 4 x 9 cells that the issue does not need.
-ISSUE_METHODS = METHODS[:7]
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
 # +-0.5 rad contactless rotation bound instead of the code's +-0.5 deg default (issue 3 asks the default to be
@@ -217,6 +217,19 @@ _CPU = BenchConfig(
     ],
 )
 
+_CPU64 = dataclasses.replace(
+    _CPU,
+    name="cpu64",
+    policy_image_size=64,
+    held_object_masks=True,
+    gripper_masks="auto",
+    reduced_vs_paper=[
+        *_CPU.reduced_vs_paper[:-1],
+        "ACT trains and is evaluated at 64x64 wrist images (paper 128): every set is recorded and augmented "
+        "at 128 px (the bundled synthesis model's size) and area-downscaled for the policy",
+    ],
+)
+
 CONFIGS = {
     # Per cell on 2 cores (measured 2026-12-16 on lift ball; each cell's seconds are in the JSON's `cells`):
     # ACT at 128 px, dim 256, batch 8: 0.63-0.71 s per step on the policy view (wrists, state, action; video
@@ -234,35 +247,17 @@ CONFIGS = {
     # 128 px, so a cell trains in ~8.5 min and evaluates in 2; success 26% at 1500 steps and 24% at 3000
     # (checkpoints of one run), vs 16% for the 128 px cell: the smaller view costs the policy nothing here,
     # and at half the time per cell a comparison gets twice the training seeds. Masks: augment's defaults.
-    "cpu64": dataclasses.replace(
-        _CPU,
-        name="cpu64",
-        policy_image_size=64,
-        held_object_masks=True,
-        gripper_masks="auto",
-        reduced_vs_paper=[
-            *_CPU.reduced_vs_paper[:-1],
-            "ACT trains and is evaluated at 64x64 wrist images (paper 128): every set is recorded and augmented "
-            "at 128 px (the bundled synthesis model's size) and area-downscaled for the policy",
-        ],
-    ),
+    "cpu64": _CPU64,
     # cpu64's trained cells, executed with ACT's temporal ensembling (the ACT paper's inference: a policy query
     # every control step, each step's action the exponentially weighted mean of every chunk predicting it,
     # coefficient 0.01 as there) instead of open-loop chunks of 10 actions. Evaluation only: it asks whether
     # the run-to-run spread of cpu64 (0 vs 26% for one method between training seeds) is in how a chunked
     # policy executes, and whether the methods' order holds under the smoother controller.
     "cpu64te": dataclasses.replace(
-        _CPU,
+        _CPU64,
         name="cpu64te",
         work_name="cpu64",
-        policy_image_size=64,
-        held_object_masks=True,
-        gripper_masks="auto",
         eval_policy={"n_action_steps": 1, "temporal_ensemble_coeff": 0.01},
-        reduced_vs_paper=[
-            *_CPU.reduced_vs_paper[:-1],
-            "ACT trains and is evaluated at 64x64 wrist images (paper 128), as cpu64 (its trained cells reused)",
-        ],
     ),
     # the paper's scale on a GPU: what differs from the CPU config
     "gpu": dataclasses.replace(
@@ -1259,4 +1254,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    # children run in their own sessions (run_logged), so a `kill` of this run would not reach them: turn
+    # SIGTERM into an exit, whose unwinding kills the running child's process group
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     sys.exit(main())
