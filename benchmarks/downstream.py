@@ -859,7 +859,9 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     cdir.mkdir(parents=True, exist_ok=True)
     marker.write_text(json.dumps(settings, indent=2))
     trained_on.write_text(json.dumps(data, indent=2))
-    (cdir / "result.json").unlink(missing_ok=True)
+    # An earlier result (other evaluation settings: another config sharing this work dir, e.g. cpu64te) stays
+    # until the new one replaces it: ``finished`` tells them apart by their settings, and a failed
+    # re-evaluation then leaves the earlier config's cell finished.
     done_before = (trained_step(cdir / "train") or 0) >= cfg.steps  # only evaluated now (other evaluation)
     t0 = time.perf_counter()
     train = train_policy(cfg, work, task.task, dataset, seed, cdir)

@@ -109,6 +109,16 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     log = (cell / "eval.log").read_text()
     assert "'temporal_ensemble_coeff': 0.01" in log and "'n_action_steps': 1," in log
 
+    # a re-evaluation that fails (an override lerobot-eval rejects, so it fails twice: the retry too) leaves
+    # the finished result in place: the earlier evaluation's cell still counts as done
+    finished = (cell / "result.json").read_bytes()
+    with pytest.raises(RuntimeError):
+        ds.main(more + ["--eval-policy", json.dumps({"no_such_option": 1})])
+    assert (cell / "result.json").read_bytes() == finished
+    capsys.readouterr()
+    assert ds.main(te) == 0
+    assert "done before, reusing its result" in capsys.readouterr().out
+
 
 def test_small_policy_view_and_duplicate_control(tmp_path):
     """A policy smaller than the recordings trains on area-downscaled PNG frames and is evaluated on a large
