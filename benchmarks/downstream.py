@@ -166,10 +166,17 @@ class BenchConfig:
     eval_policy: dict = dataclasses.field(default_factory=dict)
     # the config whose work dir (demos, augmented sets, trained cells) this one shares ("": its own)
     work_name: str = ""
+    # Training demos of the tasks that need another number than ``demos`` (task -> demos). A task whose
+    # baseline learns nothing from ``demos`` measures noise around 0 for every method; more demos of that task
+    # alone keep the other tasks' cells (and their ledger) as they are.
+    task_demos: dict = dataclasses.field(default_factory=dict)
 
     @property
     def policy_size(self) -> int:
         return self.policy_image_size or self.image_size
+
+    def demos_of(self, task: str) -> int:
+        return int(self.task_demos.get(task, self.demos))
 
 
 PAPER = (
@@ -223,8 +230,14 @@ _CPU64 = dataclasses.replace(
     policy_image_size=64,
     held_object_masks=True,
     gripper_masks="auto",
+    # 10 push-buttons demos taught the baseline nothing (none: 2%, 1/50, at 64 px; 0% for all five methods in
+    # "cpu"): the buttons spawn over 24 x 36 cm and a press needs ~2 cm, which 10 demos do not cover. The
+    # step budget stays 1500, so a cell costs the same; only recording and augmenting take longer.
+    task_demos={"dual_push_buttons": 30},
     reduced_vs_paper=[
-        *_CPU.reduced_vs_paper[:-1],
+        "10 training demos per task, 30 on dual_push_buttons (paper 100); more_data adds as many (paper 100)",
+        *_CPU.reduced_vs_paper[1:-2],
+        "synthesis model: bundled, fine-tuned 300 denoiser steps on the training demos (paper: trained per task)",
         "ACT trains and is evaluated at 64x64 wrist images (paper 128): every set is recorded and augmented "
         "at 128 px (the bundled synthesis model's size) and area-downscaled for the policy",
     ],
@@ -398,33 +411,34 @@ class Task:
     def __init__(self, cfg: BenchConfig, work: Path, task: str) -> None:
         self.cfg, self.task, self.dir = cfg, task, work / task
         self.logs = self.dir / "logs"
+        self.n_demos = cfg.demos_of(task)
 
     def _record_params(self) -> dict:
         c = self.cfg
         return {"task": self.task, "seed": c.demo_seed, "wrist_size": c.image_size, "front_size": c.front_size}
 
     def demos(self) -> Path:
-        c = self.cfg
-        params = {**self._record_params(), "episodes": c.demos}
+        n, seed = self.n_demos, self.cfg.demo_seed
+        params = {**self._record_params(), "episodes": n}
 
         def build(tmp: Path) -> None:
-            run_logged(self._record_cmd(tmp, c.demos, c.demo_seed), self.logs / "record_demos.log")
+            run_logged(self._record_cmd(tmp, n, seed), self.logs / "record_demos.log")
 
-        return build_step(self.dir / "demos", params, build, f"{self.task}: {c.demos} training demos")
+        return build_step(self.dir / "demos", params, build, f"{self.task}: {n} training demos")
 
     def more_data(self) -> Path:
         """The training demos plus as many new ones (``record --resume``: seeds continue after theirs)."""
-        c = self.cfg
+        n, seed = self.n_demos, self.cfg.demo_seed
         demos = self.demos()
-        params = {**self._record_params(), "episodes": 2 * c.demos, "base": done_marker(demos)["params"]}
+        params = {**self._record_params(), "episodes": 2 * n, "base": done_marker(demos)["params"]}
 
         def build(tmp: Path) -> None:
             shutil.copytree(demos, tmp)
             (tmp / DONE).unlink()
-            cmd = self._record_cmd(tmp, c.demos, c.demo_seed) + ["--resume"]
+            cmd = self._record_cmd(tmp, n, seed) + ["--resume"]
             run_logged(cmd, self.logs / "record_more_data.log")
 
-        return build_step(self.dir / "more_data", params, build, f"{self.task}: {c.demos} + {c.demos} demos")
+        return build_step(self.dir / "more_data", params, build, f"{self.task}: {n} + {n} demos")
 
     def duplicate(self) -> Path:
         """The training demos twice over, unchanged: the control for what augmenting does besides relabelling.
@@ -518,7 +532,7 @@ class Task:
                 common += ["--model", model]
             out = ["--output-repo-id", f"{self.repo_id}_{method}", "--output-root", str(tmp), "--overwrite"]
             logfile = self.logs / f"augment_{method}.log"
-            n = min(c.augment_workers, c.demos)
+            n = min(c.augment_workers, self.n_demos)
             if n <= 1:
                 run_logged(cli("augment", *common, *out), logfile)
                 return
@@ -682,7 +696,7 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "task": task,
         "method": method,
         "seed": seed,
-        "demos": cfg.demos,
+        "demos": cfg.demos_of(task),
         "image_size": cfg.image_size,
         "steps": cfg.steps,
         "batch_size": cfg.batch_size,
@@ -1130,6 +1144,12 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
     if args.eval_policy:
         cfg.eval_policy = {**cfg.eval_policy, **json.loads(args.eval_policy)}
         changed.append(f"eval_policy={args.eval_policy}")
+    if args.demos is not None and cfg.task_demos:  # --demos N means N for every task
+        cfg.task_demos = {}
+        changed.append("task_demos={}")
+    if args.task_demos:
+        cfg.task_demos = {**cfg.task_demos, **json.loads(args.task_demos)}
+        changed.append(f"task_demos={args.task_demos}")
     if changed:  # the stored config says the numbers are not the named config's
         cfg.reduced_vs_paper = cfg.reduced_vs_paper + [f"overridden on the command line: {', '.join(changed)}"]
     bad = [m for m in cfg.methods if m not in METHODS]
@@ -1139,7 +1159,11 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
 
     for t in cfg.tasks:
         gym_dcoda.get_task(t)  # unknown task -> error listing the tasks
-    if 2 * cfg.demos * 2 + cfg.demo_seed >= cfg.eval_seed:  # record tries up to 2 seeds per kept episode
+    unknown = sorted(set(json.loads(args.task_demos)) - set(cfg.tasks)) if args.task_demos else []
+    if unknown:  # a typo would otherwise leave the task at --demos without a word
+        raise SystemExit(f"--task-demos names tasks this run does not have: {unknown} (tasks: {cfg.tasks})")
+    most = max(cfg.demos_of(t) for t in cfg.tasks)
+    if 2 * most * 2 + cfg.demo_seed >= cfg.eval_seed:  # record tries up to 2 seeds per kept episode
         raise SystemExit("training seeds could reach the evaluation seeds: fewer demos or a larger eval seed")
     return cfg
 
@@ -1157,7 +1181,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--methods", help=f"comma-separated from {','.join(METHODS)}; default: the issue's {','.join(ISSUE_METHODS)}"
     )
     p.add_argument("--seeds", help="comma-separated ACT training seeds; default 0,1,2")
-    p.add_argument("--demos", type=int, help="training demos per task")
+    p.add_argument("--demos", type=int, help="training demos per task (every task: clears the config's task_demos)")
+    p.add_argument("--task-demos", help="JSON task -> training demos where a task needs another number than --demos")
     p.add_argument("--steps", type=int, help="ACT training steps (every method alike)")
     p.add_argument("--eval-episodes", type=int)
     p.add_argument("--eval-batch-size", type=int, help="environments lerobot-eval runs at once")

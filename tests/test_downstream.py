@@ -355,3 +355,32 @@ def test_a_hung_child_is_killed_with_its_workers(tmp_path):
     assert "fine" in (tmp_path / "ok.log").read_text()
     with pytest.raises(RuntimeError, match="exit 3"):
         ds.run_logged(["bash", "-c", "exit 3"], tmp_path / "bad.log", timeout=30)
+
+
+def test_a_task_can_have_its_own_number_of_demos(tmp_path):
+    """``task_demos`` gives one task more demos (cpu64: push buttons, whose baseline learned nothing from 10)
+    without touching the other tasks' cells: their committed cpu64 results stay finished. The demos step
+    records the task's own number, and --demos N means N for every task."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = _load()
+    cpu64 = ds.CONFIGS["cpu64"]
+    assert cpu64.demos_of("dual_push_buttons") == 30 and cpu64.demos_of("coordinated_lift_ball") == 10
+    assert ds.cell_settings(cpu64, "dual_push_buttons", "none", 0)["demos"] == 30
+    ledger = ROOT / "benchmarks" / "results" / "downstream_cells" / "cpu64"
+    kept = 0
+    for task in ("coordinated_lift_ball", "coordinated_lift_tray"):
+        for f in sorted((ledger / task).glob("*_seed*.json")):
+            method, _, seed = f.stem.rpartition("_seed")
+            assert ds.finished(tmp_path / "none", cpu64, task, method, int(seed), ledger) is not None, f
+            kept += 1
+    assert kept >= 15  # lift ball's 15 cells at least
+
+    parse = ds.build_parser().parse_args
+    assert ds.make_config(parse(["--config", "cpu64", "--demos", "4"])).demos_of("dual_push_buttons") == 4
+    with pytest.raises(SystemExit, match="does not have"):
+        ds.make_config(parse(["--tasks", "coordinated_lift_ball", "--task-demos", '{"coordinated_lift_tray": 3}']))
+    cfg = ds.make_config(parse(TINY + ["--task-demos", '{"coordinated_lift_ball": 1}']))
+    assert cfg.demos_of("coordinated_lift_ball") == 1 and cfg.demos == 2
+    root = ds.Task(cfg, tmp_path / "work", "coordinated_lift_ball").demos()
+    assert LeRobotDataset("d", root=root).meta.total_episodes == 1
