@@ -24,7 +24,11 @@ JSON and the chart show the finished cells and mark the missing ones.
     .venv/bin/python benchmarks/downstream.py --config cpu                    # run (resumes where it stopped)
     .venv/bin/python benchmarks/downstream.py --config cpu --report-only      # table/JSON/PNG from what is done
     .venv/bin/python benchmarks/downstream.py --config cpu --tasks coordinated_lift_ball --methods none,dcoda \\
-        --seeds 0 --steps 200 --eval-episodes 5 --work-dir outputs/downstream_try
+        --seeds 0 --steps 200 --eval-episodes 5       # a probe: its own work dir, ledger and summary
+
+A command line that changes what a config measures (``--steps``, ``--demos``, ``--policy`` ...) names the run
+after its overrides (``cpu+steps=200``: ``outputs/downstream/cpu+steps=200/``, ``downstream_cpu+steps=200.json``,
+``downstream_cells/cpu+steps=200/``), so a probe never replaces the config's committed results.
 
 Configs: ``cpu`` is sized for the 2-core development machine (the issue asks <= 20 minutes per cell; each
 cell's train and eval seconds are in the JSON's ``cells``; what is reduced vs the paper is printed and stored in
@@ -170,6 +174,9 @@ class BenchConfig:
     # baseline learns nothing from ``demos`` measures noise around 0 for every method; more demos of that task
     # alone keep the other tasks' cells (and their ledger) as they are.
     task_demos: dict = dataclasses.field(default_factory=dict)
+    # what the command line changed of the named config's settings (make_config): such a run's default work dir,
+    # ledger and summary are its own (see default_paths), never the named config's committed ones
+    cli_overrides: list = dataclasses.field(default_factory=list)
 
     @property
     def policy_size(self) -> int:
@@ -1137,7 +1144,8 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
     for k, v in overrides.items():
         if v is not None and v != getattr(cfg, k):
             setattr(cfg, k, v)
-            changed.append(f"{k}={v}")
+            if k not in UNMEASURED:
+                changed.append(f"{k}={v}")
     if args.policy:
         cfg.policy = {**cfg.policy, **json.loads(args.policy)}
         changed.append(f"policy={args.policy}")
@@ -1152,6 +1160,7 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
         changed.append(f"task_demos={args.task_demos}")
     if changed:  # the stored config says the numbers are not the named config's
         cfg.reduced_vs_paper = cfg.reduced_vs_paper + [f"overridden on the command line: {', '.join(changed)}"]
+        cfg.cli_overrides = changed
     bad = [m for m in cfg.methods if m not in METHODS]
     if bad:
         raise SystemExit(f"unknown methods {bad}; choose from {list(METHODS)}")
@@ -1166,6 +1175,43 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
     if 2 * most * 2 + cfg.demo_seed >= cfg.eval_seed:  # record tries up to 2 seeds per kept episode
         raise SystemExit("training seeds could reach the evaluation seeds: fewer demos or a larger eval seed")
     return cfg
+
+
+# Overrides that change how a run goes, not what it measures: they keep the named config's paths.
+UNMEASURED = ("device", "eval_batch_size", "save_freq", "augment_workers", "num_workers")
+# Overrides of evaluation only: such a run re-evaluates the named config's trained cells (as cpu64te does).
+EVAL_ONLY = ("eval_episodes", "eval_policy")
+
+
+def default_paths(cfg: BenchConfig, args: argparse.Namespace) -> tuple[Path, Path, Path | None, Path]:
+    """Work dir, summary JSON, chart and ledger of a run: the named config's unless told otherwise.
+
+    A run whose command line changes what the config measures (``--steps 3000``, ``--demos 30`` ...) gets a
+    name of its own (``cpu64+steps=3000``) for all of them. Under the config's own names, its cells would
+    replace the committed ledger's results for the same (task, method, seed), its summary the config's JSON,
+    and its training the cached checkpoints. An evaluation-only change keeps the config's work dir, whose
+    trained cells it re-evaluates.
+    """
+    name = cfg.name
+    if cfg.cli_overrides:
+        slug = re.sub(r"[^A-Za-z0-9=.,_-]+", "", ",".join(cfg.cli_overrides))
+        if len(slug) > 60:  # JSON overrides: keep the name short and still one per set of overrides
+            import hashlib
+
+            slug = f"{slug[:50]}-{hashlib.sha256(slug.encode()).hexdigest()[:8]}"
+        name = f"{cfg.name}+{slug}"
+    eval_only = all(c.partition("=")[0] in EVAL_ONLY for c in cfg.cli_overrides)
+    work_name = (cfg.work_name or cfg.name) if eval_only else name
+    work = Path(args.work_dir or REPO / "outputs" / "downstream" / work_name).resolve()
+    # the cpu config's summary is downstream.json (the issue's); another config's is downstream_<name>.json
+    stem = "downstream" if name == "cpu" else f"downstream_{name}"
+    results = Path(args.results) if args.results else RESULTS / f"{stem}.json"
+    plot_path = Path(args.plot) if args.plot else (RESULTS / f"{stem}.png" if args.plot is None else None)
+    # the committed per-cell results, beside the JSON summary: <results stem>_cells/<config>/
+    ledger = Path(args.ledger) if args.ledger else results.parent / f"{results.stem}_cells" / cfg.name
+    if not args.ledger and not args.results:  # every config's cells in one committed ledger, by config name
+        ledger = RESULTS / "downstream_cells" / name
+    return work, results, plot_path, ledger
 
 
 def order(cfg: BenchConfig) -> list[tuple[str, str, int]]:
@@ -1216,16 +1262,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cfg = make_config(args)
-    work = Path(args.work_dir or REPO / "outputs" / "downstream" / (cfg.work_name or cfg.name)).resolve()
-    # the cpu config's summary is downstream.json (the issue's); another config's is downstream_<name>.json
-    stem = "downstream" if cfg.name == "cpu" else f"downstream_{cfg.name}"
-    results = Path(args.results) if args.results else RESULTS / f"{stem}.json"
-    plot_path = Path(args.plot) if args.plot else (RESULTS / f"{stem}.png" if args.plot is None else None)
+    work, results, plot_path, ledger = default_paths(cfg, args)
+    if cfg.cli_overrides:
+        log(f"settings overridden ({', '.join(cfg.cli_overrides)}): work dir {work}, ledger {ledger}")
     tasks = {t: Task(cfg, work, t) for t in cfg.tasks}
-    # the committed per-cell results, beside the JSON summary: <results stem>_cells/<config>/
-    ledger = Path(args.ledger) if args.ledger else results.parent / f"{results.stem}_cells" / cfg.name
-    if not args.ledger and not args.results:  # every config's cells in one committed ledger, by config name
-        ledger = RESULTS / "downstream_cells" / cfg.name
 
     if args.dry_run:
         rows = []

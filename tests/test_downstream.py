@@ -384,3 +384,28 @@ def test_a_task_can_have_its_own_number_of_demos(tmp_path):
     assert cfg.demos_of("coordinated_lift_ball") == 1 and cfg.demos == 2
     root = ds.Task(cfg, tmp_path / "work", "coordinated_lift_ball").demos()
     assert LeRobotDataset("d", root=root).meta.total_episodes == 1
+
+
+def test_a_run_that_overrides_settings_keeps_off_the_configs_committed_results():
+    """``--steps 3000`` on cpu64 measures other cells than cpu64's: under cpu64's names they would replace the
+    committed ledger's results for the same (task, method, seed) and its summary JSON. Such a run gets a name
+    of its own; an evaluation-only change re-evaluates cpu64's trained cells (its work dir) under its own
+    ledger; how a run goes (device, workers) changes nothing."""
+    ds = _load()
+    parse = ds.build_parser().parse_args
+
+    def paths(*argv: str):
+        args = parse(["--config", "cpu64", *argv])
+        work, results, _, ledger = ds.default_paths(ds.make_config(args), args)
+        return work.name, results.name, ledger.name
+
+    assert paths() == ("cpu64", "downstream_cpu64.json", "cpu64")
+    assert paths("--eval-batch-size", "2", "--num-workers", "1") == paths()
+    assert paths("--steps", "3000") == ("cpu64+steps=3000", "downstream_cpu64+steps=3000.json", "cpu64+steps=3000")
+    work, results, ledger = paths("--eval-policy", '{"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}')
+    assert work == "cpu64" and ledger.startswith("cpu64+eval_policy=") and ledger != "cpu64"
+    # a long JSON override: a short name, still one per set of overrides
+    a = paths("--policy", '{"dim_model": 128, "dim_feedforward": 512, "n_encoder_layers": 2, "kl_weight": 5}')
+    b = paths("--policy", '{"dim_model": 128, "dim_feedforward": 512, "n_encoder_layers": 2, "kl_weight": 6}')
+    assert len(a[0]) <= 80 and a[0] != b[0]
+    assert paths("--config", "cpu64te")[0] == "cpu64"  # a config sharing another's work dir still does
