@@ -1129,6 +1129,25 @@ def csv(text: str, cast=str) -> list:
     return [cast(x.strip()) for x in text.split(",") if x.strip()]
 
 
+def json_flag(flag: str, text: str | None) -> dict:
+    """A JSON-object flag's value; a malformed one stops the run before any cell with a message naming it."""
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"{flag} takes a JSON object such as '{{\"key\": 1}}'; could not parse {text!r}: {e}") from e
+    if not isinstance(value, dict):
+        raise SystemExit(f"{flag} takes a JSON object such as '{{\"key\": 1}}', not {text!r}")
+    return value
+
+
+def canonical(value: dict) -> str:
+    """One spelling per set of overrides (sorted keys, no spaces): the run's name does not depend on how the
+    flag was typed, so the same probe typed twice resumes its own work dir instead of starting another."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
 def make_config(args: argparse.Namespace) -> BenchConfig:
     cfg = dataclasses.replace(CONFIGS[args.config])
     for name, cast in (("tasks", str), ("methods", str), ("seeds", int)):
@@ -1146,18 +1165,21 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
             setattr(cfg, k, v)
             if k not in UNMEASURED:
                 changed.append(f"{k}={v}")
-    if args.policy:
-        cfg.policy = {**cfg.policy, **json.loads(args.policy)}
-        changed.append(f"policy={args.policy}")
-    if args.eval_policy:
-        cfg.eval_policy = {**cfg.eval_policy, **json.loads(args.eval_policy)}
-        changed.append(f"eval_policy={args.eval_policy}")
+    policy = json_flag("--policy", args.policy)
+    eval_policy = json_flag("--eval-policy", args.eval_policy)
+    task_demos = json_flag("--task-demos", args.task_demos)
+    if policy:
+        cfg.policy = {**cfg.policy, **policy}
+        changed.append(f"policy={canonical(policy)}")
+    if eval_policy:
+        cfg.eval_policy = {**cfg.eval_policy, **eval_policy}
+        changed.append(f"eval_policy={canonical(eval_policy)}")
     if args.demos is not None and cfg.task_demos:  # --demos N means N for every task
         cfg.task_demos = {}
         changed.append("task_demos={}")
-    if args.task_demos:
-        cfg.task_demos = {**cfg.task_demos, **json.loads(args.task_demos)}
-        changed.append(f"task_demos={args.task_demos}")
+    if task_demos:
+        cfg.task_demos = {**cfg.task_demos, **task_demos}
+        changed.append(f"task_demos={canonical(task_demos)}")
     if changed:  # the stored config says the numbers are not the named config's
         cfg.reduced_vs_paper = cfg.reduced_vs_paper + [f"overridden on the command line: {', '.join(changed)}"]
         cfg.cli_overrides = changed
@@ -1168,7 +1190,7 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
 
     for t in cfg.tasks:
         gym_dcoda.get_task(t)  # unknown task -> error listing the tasks
-    unknown = sorted(set(json.loads(args.task_demos)) - set(cfg.tasks)) if args.task_demos else []
+    unknown = sorted(set(task_demos) - set(cfg.tasks))
     if unknown:  # a typo would otherwise leave the task at --demos without a word
         raise SystemExit(f"--task-demos names tasks this run does not have: {unknown} (tasks: {cfg.tasks})")
     most = max(cfg.demos_of(t) for t in cfg.tasks)

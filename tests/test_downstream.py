@@ -408,4 +408,13 @@ def test_a_run_that_overrides_settings_keeps_off_the_configs_committed_results()
     a = paths("--policy", '{"dim_model": 128, "dim_feedforward": 512, "n_encoder_layers": 2, "kl_weight": 5}')
     b = paths("--policy", '{"dim_model": 128, "dim_feedforward": 512, "n_encoder_layers": 2, "kl_weight": 6}')
     assert len(a[0]) <= 80 and a[0] != b[0]
+    # the same overrides typed another way (key order, spaces, flag order) are the same run
+    retyped = '{"kl_weight":5,"n_encoder_layers":2, "dim_feedforward":512,"dim_model":128}'
+    c = paths("--steps", "3000", "--policy", retyped)
+    assert c == paths("--policy", '{"dim_model": 128, "dim_feedforward": 512, "n_encoder_layers": 2, "kl_weight": 5}',
+                      "--steps", "3000") and c != a  # fmt: skip
+    with pytest.raises(SystemExit, match="--policy takes a JSON object"):
+        paths("--policy", "dim_model=128")
+    with pytest.raises(SystemExit, match="--task-demos takes a JSON object"):
+        paths("--task-demos", "[30]")
     assert paths("--config", "cpu64te")[0] == "cpu64"  # a config sharing another's work dir still does
