@@ -91,20 +91,20 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert json.loads((cell / "result.json").read_text())["settings"]["steps"] == 6
     assert ds.trained_step(cell / "train") == 6
 
-    # other evaluation only (2 episodes): the trained policy is evaluated again, not trained again
+    # other evaluation only (2 episodes, and ACT's temporal ensembling): the trained policy is evaluated again,
+    # not trained again, and lerobot-eval really ran it with the overrides (its logged config says so). Either
+    # change alone is evaluation-only too (one lerobot-eval run fewer than testing each through main):
+    settings = json.loads((cell / "result.json").read_text())["settings"]
+    for change in ({"eval_episodes": 2}, {"eval_policy": {"n_action_steps": 1}}, {"eval_seed": 7}):
+        assert ds.training_settings({**settings, **change}) == ds.training_settings(settings), change
+    assert ds.training_settings({**settings, "steps": 7}) != ds.training_settings(settings)
     log_before = (cell / "train.log").read_bytes()
     more[more.index("--eval-episodes") + 1] = "2"
-    assert ds.main(more) == 0
-    res = json.loads((cell / "result.json").read_text())
-    assert res["n_episodes"] == 2 and res["training_reused"]
-    assert (cell / "train.log").read_bytes() == log_before
-
-    # other execution only (ACT's temporal ensembling at evaluation): evaluated again, not trained again, and
-    # lerobot-eval really ran the policy with the overrides (its logged config says so)
     te = more + ["--eval-policy", json.dumps({"n_action_steps": 1, "temporal_ensemble_coeff": 0.01})]
     assert ds.main(te) == 0
     res = json.loads((cell / "result.json").read_text())
-    assert res["training_reused"] and res["settings"]["eval_policy"]["temporal_ensemble_coeff"] == 0.01
+    assert res["n_episodes"] == 2 and res["training_reused"]
+    assert res["settings"]["eval_policy"]["temporal_ensemble_coeff"] == 0.01
     assert (cell / "train.log").read_bytes() == log_before
     log = (cell / "eval.log").read_text()
     assert "'temporal_ensemble_coeff': 0.01" in log and "'n_action_steps': 1," in log
