@@ -124,6 +124,11 @@ EVAL_SEED = 100000  # `lerobot-dcoda eval`'s default; recording starts at 0
 DONE = ".bench_done.json"
 
 
+# The learned synthesizers' DDIM steps the first cells were sampled with: a config at another number records it
+# in its cells' settings and augmented sets' parameters; at this one neither changes (the ledger keeps them).
+MEASURED_SAMPLER_STEPS = 10
+
+
 @dataclasses.dataclass
 class BenchConfig:
     """Everything that decides a result; stored in the JSON and in every cell's result (a change reruns it)."""
@@ -158,6 +163,9 @@ class BenchConfig:
     # augment --gripper-masks: "auto" (hybrid on this rig since 2026-12-16); a config measured before keeps
     # "mount", what auto was then
     gripper_masks: str = "auto"
+    # DDIM steps of dcoda / dmd in augment. The cpu configs' cells were measured at 10, the package default until
+    # 2026-12-18 (now 1: nvs_quality measured it better); pinned so that one comparison keeps one sampler.
+    sampler_steps: int = MEASURED_SAMPLER_STEPS
     reduced_vs_paper: list[str] = dataclasses.field(default_factory=list)
     # The wrist size ACT trains and is evaluated at (0: image_size). Smaller: every method's policy view is
     # area-downscaled from its 128 px set (PNG frames), and evaluation renders at image_size and downscales
@@ -294,6 +302,7 @@ CONFIGS = {
         save_freq=5000,
         fine_tune_steps=2000,
         augment_workers=8,
+        sampler_steps=1,  # the package default (nvs_quality's best); no gpu cell was measured at 10
         held_object_masks=True,
         gripper_masks="auto",
         reduced_vs_paper=[
@@ -405,10 +414,17 @@ def model_fingerprint(model: str) -> str | None:
     if (marker := done_marker(path)) is not None:
         h.update(json.dumps(marker["params"], sort_keys=True).encode())
         return h.hexdigest()[:16]
+    index = path / "model_index.json"
+    # The index's sampling default is no part of the model (augment is told its steps: sampler_steps); written as
+    # the first cells saw it, so that changing the package's default does not invalidate the ledger's cells.
+    info = json.loads(index.read_text()) if index.is_file() else None
+    if info is not None and "num_inference_steps" in info:
+        info["num_inference_steps"] = MEASURED_SAMPLER_STEPS
+    index_bytes = (json.dumps(info, indent=2) + "\n").encode() if info is not None else b""
     for f in sorted(p for p in path.rglob("*") if p.is_file() and p.name != DONE):
-        h.update(f"{f.relative_to(path)}:{f.stat().st_size}".encode())
-    if (path / "model_index.json").is_file():
-        h.update((path / "model_index.json").read_bytes())
+        size = len(index_bytes) if f == index else f.stat().st_size
+        h.update(f"{f.relative_to(path)}:{size}".encode())
+    h.update(index_bytes)
     return h.hexdigest()[:16]
 
 
@@ -524,8 +540,11 @@ class Task:
         }
         if extra:
             params["augment_flags"] = list(extra)
+        sampler: list[str] = []
         if model is not None:
             params["model_fingerprint"] = model_fingerprint(model)
+            sampler = ["--num-inference-steps", str(c.sampler_steps)]
+            params.update(sampler_settings(c, synthesizer))
         masks: list[str] = []  # identity / oracle read no masks: their commands do not pretend otherwise
         if synthesizer in MASKED_SYNTHESIZERS:
             masks = ["--held-object-masks" if c.held_object_masks else "--no-held-object-masks"]
@@ -534,7 +553,7 @@ class Task:
 
         def build(tmp: Path) -> None:
             common = ["--repo-id", self.repo_id, "--root", str(demos), "--synthesizer", synthesizer]
-            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *masks, *extra]
+            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *masks, *sampler, *extra]
             if model is not None:
                 common += ["--model", model]
             out = ["--output-repo-id", f"{self.repo_id}_{method}", "--output-root", str(tmp), "--overwrite"]
@@ -714,6 +733,7 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "k": cfg.k if synthesizer_of(method) is not None else None,
         **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
         **mask_settings(cfg, synthesizer_of(method)),
+        **sampler_settings(cfg, synthesizer_of(method)),
         **({"policy_image_size": cfg.policy_size} if cfg.policy_size != cfg.image_size else {}),
         **({"eval_policy": dict(cfg.eval_policy)} if cfg.eval_policy else {}),
     }
@@ -729,6 +749,13 @@ def mask_settings(cfg: BenchConfig, synthesizer: str | None) -> dict:
     if cfg.gripper_masks != "mount":
         out["gripper_masks"] = cfg.gripper_masks
     return out
+
+
+def sampler_settings(cfg: BenchConfig, synthesizer: str | None) -> dict:
+    """The learned synthesizers' DDIM steps where they differ from the first cells' (absent: as measured)."""
+    if synthesizer not in LEARNED or cfg.sampler_steps == MEASURED_SAMPLER_STEPS:
+        return {}
+    return {"num_inference_steps": cfg.sampler_steps}
 
 
 def cell_dir(work: Path, task: str, method: str, seed: int) -> Path:
@@ -1158,6 +1185,7 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
         "batch_size": args.batch_size, "fine_tune_steps": args.fine_tune_steps, "device": args.device,
         "eval_batch_size": args.eval_batch_size, "save_freq": args.save_freq, "augment_workers": args.augment_workers,
         "num_workers": args.num_workers, "policy_image_size": args.policy_image_size,
+        "sampler_steps": args.sampler_steps,
     }  # fmt: skip
     changed = []
     for k, v in overrides.items():
@@ -1263,6 +1291,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="JSON overrides of the policy at evaluation only (training reused), e.g. "
         '\'{"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}\'',
     )
+    p.add_argument("--sampler-steps", type=int, help="DDIM steps of dcoda / dmd in augment (cpu configs: 10)")
     p.add_argument("--fine-tune-steps", type=int, help="train-model denoiser steps on the demos; 0 = bundled as is")
     p.add_argument("--save-freq", type=int, help="ACT checkpoint interval (what an interrupted cell resumes from)")
     p.add_argument("--augment-workers", type=int, help="parallel augment shards")

@@ -26,8 +26,9 @@ render``; no grasped object in them), ``warp_heldmask`` / ``warp_mountheld`` (re
 plus the held object on contact-rich frames, ``synthesis.masks.held_object_masks``: ``augment
 --held-object-masks``, with the static-world test unless ``--held-guard``), ``dcoda`` / ``dmd`` (the
 learned models, ``--dcoda-model`` / ``--dmd-model``, default the bundled ones, on RGB-D frames with hybrid
-gripper masks plus held-object masks: ``augment``'s default on this rig), ``dcoda_full`` / ``dcoda_1step``
-(``dcoda`` re-synthesising observed pixels too / with one DDIM step), ``dcoda_noheld`` (``dcoda`` with the
+gripper masks plus held-object masks: ``augment``'s default on this rig), ``dcoda_full`` (``dcoda``
+re-synthesising observed pixels too), ``dcoda_4step`` / ``dcoda_10step`` / ``dmd_10step`` (the models at 4 or 10
+DDIM steps instead of their default 1; 10 was the default until 2026-12-18), ``dcoda_noheld`` (``dcoda`` with the
 fixed-mount masks alone: augment's default before 2026-12-16), ``dcoda_nomotion`` (``dcoda`` without the other
 arm's motion: what the network's cross-arm attention alone buys over ``dmd``). ``warp_kinmotion``
 (``warp_hybridmask`` plus the other arm moved by its relabelled joints, found by the robot model's link capsules,
@@ -85,9 +86,9 @@ VARIANTS = {
 # (augment's default until 2026-12-16, and what train-model's pairs use).
 LEARNED = {"dcoda": "bundled", "dmd": "bundled:dmd"}
 # dcoda with one setting changed, augment's masks (see main for what each changes)
-DCODA_ABLATIONS = ("dcoda_full", "dcoda_1step", "dcoda_4step", "dcoda_nomotion", "dcoda_fp32", "dcoda_alt")
+DCODA_ABLATIONS = ("dcoda_full", "dcoda_4step", "dcoda_10step", "dcoda_nomotion", "dcoda_fp32", "dcoda_alt")
 # dmd with one setting changed: the same number of DDIM steps as a dcoda ablation, for a like-for-like comparison
-DMD_ABLATIONS = ("dmd_1step",)
+DMD_ABLATIONS = ("dmd_10step",)
 MOUNT_MASK_VARIANTS = {"warp_mountmask", "dcoda_noheld"}
 RENDER_MASK_VARIANTS = {"warp_rendermask"}
 HELD_MASK_VARIANTS = {
@@ -392,11 +393,11 @@ def main() -> None:
             VARIANTS[name] = (name, {"model": model})
     if args.dcoda_model:
         # the model also re-synthesising observed pixels (keep_observed off: the default until it measured
-        # worse); and one DDIM step (the denoiser's x0 estimate from pure noise: the conditional mean, which
-        # PSNR favours over a sample), hole-filling like the default
+        # worse); and 4 or 10 DDIM steps instead of the models' 1 (the denoiser's x0 estimate from pure noise: the
+        # conditional mean, which PSNR favours over a sample), hole-filling like the default
         VARIANTS["dcoda_full"] = ("dcoda", {"model": args.dcoda_model, "keep_observed": False})
-        VARIANTS["dcoda_1step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 1})
         VARIANTS["dcoda_4step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 4})
+        VARIANTS["dcoda_10step"] = ("dcoda", {"model": args.dcoda_model, "num_inference_steps": 10})
         # float32 networks: what the default (precision auto: bfloat16 autocast on an AMX / AVX512-BF16 CPU)
         # gives up in quality for its speed
         VARIANTS["dcoda_fp32"] = ("dcoda", {"model": args.dcoda_model, "precision": "float32"})
@@ -406,7 +407,7 @@ def main() -> None:
         # alone buys over dmd
         VARIANTS["dcoda_nomotion"] = ("dcoda", {"model": args.dcoda_model, "scene_motion": False})
     if args.dmd_model:  # the per-arm baseline at the step counts dcoda is measured at
-        VARIANTS["dmd_1step"] = ("dmd", {"model": args.dmd_model, "num_inference_steps": 1})
+        VARIANTS["dmd_10step"] = ("dmd", {"model": args.dmd_model, "num_inference_steps": 10})
 
     if args.alt_dcoda_model:  # another dcoda model (a fine-tune) side by side, everything else as dcoda
         VARIANTS["dcoda_alt"] = ("dcoda", {"model": args.alt_dcoda_model})

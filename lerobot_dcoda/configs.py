@@ -91,6 +91,9 @@ class AugmentConfig:
     # AMX / AVX512-BF16 CPUs, bf16 GPUs; ~2x faster dcoda pairs on such a CPU, same scores in
     # benchmarks/nvs_quality.py), "float32" or "bfloat16".
     precision: str = "auto"
+    # DDIM steps of the learned model (dcoda / dmd; network evaluations per pair = steps, x2 for dmd). Default:
+    # the model's own (its model_index.json `num_inference_steps`, set by `train-model --num-inference-steps`).
+    num_inference_steps: int | None = None
     # Robot profile name or file; default: chosen from the dataset's robot_type.
     robot_profile: str | None = None
     # Replace every k-th state by its augmented twin (paper §III-D).
@@ -234,7 +237,12 @@ class TrainModelConfig:
     # dcoda was fine-tuned so (benchmarks/results/nvs_quality.json: dcoda vs dcoda_alt, the model before);
     # building the pairs takes longer (~4x on a CPU: the other arm's labels per pair).
     scene_motion: str = "auto"
-    num_inference_steps: int = 10
+    # The model's default DDIM steps at sampling time (augment --num-inference-steps overrides it). One step, the
+    # denoiser's x0 estimate from pure noise (the conditional mean), measured best: on held-out validation
+    # episodes of the 7 simulated tasks, 1 step beat 4 and 10 (dcoda) and 10 (dmd) in mean PSNR and SSIM at every
+    # perturbation range (benchmarks/results/nvs_quality_steps_val.json): the model only fills the depth warp's
+    # holes, where a sample's extra detail is as likely wrong as right, and one step costs a tenth of ten.
+    num_inference_steps: int = 1
     # Encoded training pairs are cached here (default: <output_dir>/cache); share it between runs on one autoencoder.
     cache_dir: str | None = None
     save_every: int = 500

@@ -266,6 +266,46 @@ def test_mask_settings_reach_only_mask_reading_cells(field, measured, gpu, other
         )
 
 
+def test_the_sampler_steps_reach_only_the_learned_cells():
+    """The cpu configs' cells were sampled at 10 DDIM steps (the package default then, 1 now): they keep 10 and
+    carry no key for it, so the ledger's finished cells stay valid; another number is its own cell for dcoda and
+    dmd only, and the command line's --sampler-steps is an override with its own ledger."""
+    ds = _load()
+    cpu, cpu64, gpu = ds.CONFIGS["cpu"], ds.CONFIGS["cpu64"], ds.CONFIGS["gpu"]
+    assert cpu.sampler_steps == cpu64.sampler_steps == 10 and gpu.sampler_steps == 1
+    one = ds.dataclasses.replace(cpu64, sampler_steps=1)
+    for method in ("dcoda", "dmd"):
+        assert "num_inference_steps" not in ds.cell_settings(cpu64, "coordinated_lift_tray", method, 0)
+        assert ds.cell_settings(one, "coordinated_lift_tray", method, 0)["num_inference_steps"] == 1
+    for method in ("none", "identity", "warp", "oracle", "more_data"):
+        assert ds.cell_settings(one, "coordinated_lift_tray", method, 0) == ds.cell_settings(
+            cpu64, "coordinated_lift_tray", method, 0
+        )
+    cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64", "--sampler-steps", "1"]))
+    assert cfg.sampler_steps == 1 and cfg.cli_overrides == ["sampler_steps=1"]
+
+
+def test_the_committed_cells_fine_tunes_are_still_the_bundled_models():
+    """Every committed cpu64 dcoda / dmd cell's fine-tune fingerprint is reproduced from the bundled models as they
+    are now: a change of the bundled files that is no change of the model (its sampling default) keeps the
+    ledger's cells valid; a re-trained bundled model would fail here, and its cells would have to run again."""
+    import hashlib
+
+    ds = _load()
+    cells = sorted((ROOT / "benchmarks" / "results" / "downstream_cells" / "cpu64").glob("*/d*_seed*.json"))
+    assert cells
+    for f in cells:
+        source = json.loads(f.read_text())["dataset_marker"]["params"]["source"]
+        variant = source["synthesizer"]
+        # Task.model's parameters of the cpu64 fine-tunes
+        params = {
+            "variant": variant, "init": ds.MODEL_INIT[variant], "denoiser_steps": 300, "autoencoder_steps": 0,
+            "demos": source["demos"], "init_fingerprint": ds.model_fingerprint(ds.MODEL_INIT[variant]),
+        }  # fmt: skip
+        expected = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
+        assert source["model_fingerprint"] == expected, f.name
+
+
 def test_a_fine_tunes_fingerprint_is_its_parameters_not_its_files(tmp_path):
     """A rebuilt fine-tune (same parameters, other sample grids/logs/paths) keeps its fingerprint, so a fresh
     checkout's rebuild does not invalidate finished cells; other parameters or another bundled init change it."""

@@ -237,7 +237,7 @@ def test_dmd_variant_and_resume(lift_ball_dataset, tiny_model, tmp_path, monkeyp
         make_synthesizer("dcoda", model=str(out))
 
 
-def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path):
+def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path, capsys):
     """`augment --synthesizer dcoda --model DIR`: twins written, model provenance (id, hash) recorded."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -248,11 +248,14 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path)
     out = tmp_path / "aug"
     rc = main(
         ["augment", "--repo-id", ds.repo_id, "--root", ds.root, "--output-repo-id", "local/aug_dcoda",
-         "--output-root", str(out), "--synthesizer", "dcoda", "--model", str(tiny_model), "--augmented-only"]
+         "--output-root", str(out), "--synthesizer", "dcoda", "--model", str(tiny_model), "--augmented-only",
+         "--num-inference-steps", "2"]
     )  # fmt: skip
     assert rc == 0
     meta = json.loads((out / "meta" / "dcoda.json").read_text())
     assert meta["model"]["sha256"] == directory_hash(tiny_model) and meta["model"]["variant"] == "dcoda"
+    # the sampler's steps as asked (the model's own default is 3), recorded with the run
+    assert meta["model"]["evals_per_pair"] == 2 and meta["config"]["augment"]["num_inference_steps"] == 2
     aug = LeRobotDataset("local/aug_dcoda", root=out)
     src = LeRobotDataset(ds.repo_id, root=ds.root)
     assert aug.meta.total_episodes == src.meta.total_episodes
@@ -263,6 +266,12 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path)
          "--synthesizer", "dcoda", "--model", str(tmp_path / "nowhere")]
     )  # fmt: skip
     assert rc == 1 and not (tmp_path / "aug2").exists()
+    rc = main(
+        ["augment", "--repo-id", ds.repo_id, "--root", ds.root, "--output-root", str(tmp_path / "aug3"),
+         "--synthesizer", "dcoda", "--model", str(tiny_model), "--num-inference-steps", "0"]
+    )  # fmt: skip
+    assert rc == 1 and not (tmp_path / "aug3").exists()
+    assert "num_inference_steps must be a whole number >= 1" in capsys.readouterr().err
 
 
 def test_fine_tune_from_a_trained_model(lift_ball_dataset, tiny_model, tmp_path):
