@@ -177,8 +177,7 @@ class DCodaTransform:
         learned = {}
         if c.synthesizer in LEARNED:
             learned = {"model": c.model, "device": c.device, "precision": c.precision}
-            if c.num_inference_steps is not None:
-                learned["num_inference_steps"] = c.num_inference_steps
+            learned["num_inference_steps"] = c.num_inference_steps  # None: the model's own
         synth = make_synthesizer(c.synthesizer, **learned)
         if hasattr(synth, "check_dataset"):  # a learned model: refuse data it was not trained for, before any work
             shape = source.features[source.layout.left_wrist_key]["shape"]

@@ -80,6 +80,9 @@ class _LearnedSynthesizer(Synthesizer):
 
     def __init__(self, config: LearnedConfig | None = None) -> None:
         super().__init__(config)
+        steps = self.config.num_inference_steps
+        if steps is not None and steps < 1:  # before loading the model: a bad flag costs nothing
+            raise ValueError(f"num_inference_steps must be a whole number >= 1 (DDIM steps), got {steps!r}")
         from ..models.pipeline import SynthesisModel
 
         self.model = SynthesisModel.from_pretrained(self.config.model, device=self.config.device, variant=self.variant)
@@ -88,10 +91,7 @@ class _LearnedSynthesizer(Synthesizer):
                 f"{self.config.model} is a {self.model.info.variant!r} model; the {self.name!r} synthesizer needs a "
                 f"{self.variant!r} one (train it with `lerobot-dcoda train-model --variant {self.variant}`)"
             )
-        steps = self.config.num_inference_steps
-        if steps is not None and (isinstance(steps, bool) or int(steps) != steps or steps < 1):
-            raise ValueError(f"num_inference_steps must be a whole number >= 1 (DDIM steps), got {steps!r}")
-        self.steps = int(steps or self.model.info.num_inference_steps)
+        self.steps = int(self.config.num_inference_steps or self.model.info.num_inference_steps)
         self.evals_per_pair = self.steps * len(self.model.denoisers)  # type: ignore[misc]
         self._warp = WarpSynthesizer(WarpConfig(require_gripper_mask=False))
         from ..models.pipeline import sampling_dtype
