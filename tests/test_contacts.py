@@ -274,8 +274,10 @@ def test_hybrid_fills_short_comotion_gaps_inside_a_push(push_episode):
     assert added.any() and gt[added].all()
     f1_plain, f1 = precision_recall_f1(plain.per_arm, gt)[2], precision_recall_f1(hybrid.per_arm, gt)[2]
     assert f1 > f1_plain
-    if task == "coordinated_push_box":
-        assert f1_plain < 0.9 and f1 >= 0.95  # measured 0.78 -> 0.98
-    else:  # the 7 and 17 frames between the approach's stray detections and the push: no contact, not filled
+    # No F1 level is asserted here: this one episode's recording (so its dropouts) differs between hosts' CPUs.
+    # On the hosts the test was written on, push box's cue dropped out for <= 6 frames (F1 0.78 -> 0.98);
+    # on an AMD EPYC host the same seed drops out for 1 and 11 frames (0.66 -> 0.69: the 11 stay unfilled).
+    # The level over many episodes is benchmarks/contacts.py's to measure.
+    if task == "push_block":  # the 7 and 17 frames between the approach's stray detections and the push
         long = [g for g in gaps if g[2] - g[1] > limit]
         assert long and all(not gt[s:e, a].any() and not hybrid.info["comotion"][s:e, a].any() for a, s, e in long)
