@@ -198,6 +198,12 @@ def main(argv: list[str] | None = None) -> int:
         default="mount",
         help="gripper masks of the image methods: estimated per dataset, or rendered from the rig's model",
     )
+    ap.add_argument(
+        "--result-name",
+        help="name of the JSON under benchmarks/results/ (default: contacts, or contacts_render_masks with "
+        "--masks render); recordings differ between CPU kinds, so a run on another host kind is kept beside "
+        "the committed one (contacts_amd.json) rather than over it",
+    )
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     tasks, methods = args.tasks.split(","), args.methods.split(",")
@@ -242,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
                 for k in ("f1", "precision", "recall", "f1_combined", "precision_combined", "recall_combined",
                           "f1_tolerant", "ms_per_frame")}  # fmt: skip
         write_result(
-            "contacts" if args.masks == "mount" else "contacts_render_masks",
+            args.result_name or ("contacts" if args.masks == "mount" else "contacts_render_masks"),
             {
                 "gripper_masks": args.masks,
                 "data": str(args.data),
@@ -273,7 +279,9 @@ def main(argv: list[str] | None = None) -> int:
                     "co-motion sees pushes with closed fingers (push box, push block), whose contact is hidden "
                     "behind the gripper and chatters frame to frame in the ground truth (see f1_tolerant); the "
                     "co-motion cue itself drops out for a few frames mid-push, so hybrid fills its gaps of up to "
-                    "comotion_fill_gap frames (6, chosen on these training episodes: push box 0.81 -> 0.96)"
+                    "comotion_fill_gap frames (6, chosen on these training episodes: push box 0.81 -> 0.96), "
+                    "and up to comotion_bridge_gap (16) once a push is established (comotion_min_push frames): "
+                    "recordings on an AMD EPYC host dropped out for 10-11 frames late in a push"
                 ),
             },
         )

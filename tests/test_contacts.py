@@ -86,6 +86,12 @@ def test_scores_and_temporal_helpers():
     assert fill_gaps(gappy, 2).tolist() == [0, 1, 1, 1, 1, 0, 0, 0, 1, 0]
     assert fill_gaps(gappy, 3).tolist() == [0, 1, 1, 1, 1, 1, 1, 1, 1, 0]
     assert fill_gaps(gappy, 0).tolist() == gappy.tolist()
+    # a long gap is bridged only after an established run (fills so far included), never after a flicker
+    established = np.array([1, 1, 1, 1, 0, 1, 0, 0, 0, 1], bool)
+    assert fill_gaps(established, 3, min_before=4).all()
+    flicker = np.array([1, 0, 0, 0, 1, 1, 1, 1, 0], bool)
+    assert fill_gaps(flicker, 3, min_before=4).tolist() == flicker.tolist()
+    assert fill_gaps(flicker, 3).tolist() == [1, 1, 1, 1, 1, 1, 1, 1, 0]
     with pytest.raises(ValueError):
         hysteresis(np.zeros(3), on=0.1, off=0.2)
     assert zscore_keep(np.r_[np.full(50, 0.1), 5.0], 2.2).sum() == 50
@@ -259,25 +265,28 @@ def push_episode(request, tmp_path_factory):
 
 def test_hybrid_fills_short_comotion_gaps_inside_a_push(push_episode):
     task, ep, gt = push_episode
-    plain = get_method("hybrid", comotion_fill_gap=0).fit([ep]).detect(ep)
-    hybrid = get_method("hybrid").fit([ep]).detect(ep)
-    limit = get_method("hybrid").comotion_fill_gap
-    assert limit == 6
+    plain = get_method("hybrid", comotion_fill_gap=0, comotion_bridge_gap=0).fit([ep]).detect(ep)
+    method = get_method("hybrid")
+    hybrid = method.fit([ep]).detect(ep)
+    limit, bridge = method.comotion_fill_gap, method.comotion_bridge_gap
+    assert (limit, bridge, method.comotion_min_push) == (6, 16, 5)
     gaps = [
         (a, s, e) for a in range(2) for s, e, v in runs(plain.info["comotion"][:, a]) if not v and s > 0 and e < len(ep)
     ]
     short = [g for g in gaps if g[2] - g[1] <= limit]
     assert short and all(gt[s:e, a].all() for a, s, e in short)  # the cue drops out while the push goes on
     for a in range(2):
-        assert (hybrid.info["comotion"][:, a] == fill_gaps(plain.info["comotion"][:, a], limit)).all()
+        co, filled = hybrid.info["comotion"][:, a], fill_gaps(plain.info["comotion"][:, a], limit)
+        assert (co >= filled).all()  # every short gap filled ...
+        assert (co <= fill_gaps(filled, bridge, method.comotion_min_push)).all()  # ... and nothing but bridges
+    # Every dropout inside the push is filled, short or long. The recording (so its dropouts) differs between
+    # hosts' CPUs: push box's cue dropped out for <= 6 frames on Intel hosts, for 1 and 11 on an AMD EPYC one.
+    inside = [(a, s, e) for a, s, e in gaps if e - s <= bridge and gt[s:e, a].all()]
+    assert all(hybrid.info["comotion"][s:e, a].all() for a, s, e in inside)
     added = hybrid.per_arm & ~plain.per_arm
     assert added.any() and gt[added].all()
     f1_plain, f1 = precision_recall_f1(plain.per_arm, gt)[2], precision_recall_f1(hybrid.per_arm, gt)[2]
     assert f1 > f1_plain
-    # No F1 level is asserted here: this one episode's recording (so its dropouts) differs between hosts' CPUs.
-    # On the hosts the test was written on, push box's cue dropped out for <= 6 frames (F1 0.78 -> 0.98);
-    # on an AMD EPYC host the same seed drops out for 1 and 11 frames (0.66 -> 0.69: the 11 stay unfilled).
-    # The level over many episodes is benchmarks/contacts.py's to measure.
     if task == "push_block":  # the 7 and 17 frames between the approach's stray detections and the push
         long = [g for g in gaps if g[2] - g[1] > limit]
         assert long and all(not gt[s:e, a].any() and not hybrid.info["comotion"][s:e, a].any() for a, s, e in long)

@@ -22,6 +22,12 @@ Per frame and arm, OR of:
   box 0.81 (no filling) -> 0.87 (2) -> 0.94 (4) -> 0.96 (5 to 16, flat), push block 0.95 -> 0.96,
   the other tasks unchanged. 6 is the longest seen plus one frame; longer risks joining stray detections
   to a push (push block's seed-1 episode, fitted alone, has two on the approach, 7 and 17 frames apart).
+  Longer dropouts happen too, on other CPUs' recordings of the same seeds (an AMD EPYC host: push box's
+  cue dropped out for 10 and 11 frames late in a push, static fraction 0.53-0.69), so a gap of up to
+  ``comotion_bridge_gap`` frames is also filled once the push is established: after at least
+  ``comotion_min_push`` co-motion frames (short fills included). The stray approach detections are single
+  frames, so they never qualify; an established push that drops out for under a second while the gripper
+  stays closed and empty is chatter, not a release and a new contact. 0 turns the bridge off.
 
 Without depth the image cues are skipped (the paper's SSIM test measured far worse, see
 ``benchmarks/results/contacts.json``; ``use_ssim_without_depth=True`` adds it anyway).
@@ -53,6 +59,8 @@ class HybridContacts(ContactMethod):
     max_fire: float = 0.8
     use_comotion: bool = True
     comotion_fill_gap: int = 6
+    comotion_bridge_gap: int = 16
+    comotion_min_push: int = 5
     use_ssim_without_depth: bool = False
 
     needs = frozenset({"state", "action"})
@@ -115,7 +123,9 @@ class HybridContacts(ContactMethod):
                         empty[:, a] = closed & (g >= self.proprio.hold_below) & ~holding[:, a]
                 pushing = co.per_arm & empty
                 for a in range(pushing.shape[1]):
-                    pushing[:, a] = fill_gaps(pushing[:, a], self.comotion_fill_gap)
+                    short = fill_gaps(pushing[:, a], self.comotion_fill_gap)
+                    bridged = fill_gaps(short, self.comotion_bridge_gap, self.comotion_min_push)
+                    pushing[:, a] = short | (bridged & empty[:, a])  # a bridge never spans an opened gripper
                 flags |= pushing
                 info["comotion"] = pushing
         elif self.use_ssim_without_depth and episode.rgb is not None:

@@ -27,18 +27,27 @@ def debounce(flags: np.ndarray, min_run: int) -> np.ndarray:
     return out
 
 
-def fill_gaps(flags: np.ndarray, max_gap: int) -> np.ndarray:
+def fill_gaps(flags: np.ndarray, max_gap: int, min_before: int = 1) -> np.ndarray:
     """Set interior ``False`` runs of at most ``max_gap`` frames (a ``True`` run on both sides) to ``True``.
 
-    Non-causal (a gap is only known to be one once the flag comes back): for offline, per-episode use.
-    Unlike :func:`debounce` it never removes a ``True`` run, and it leaves leading and trailing gaps alone.
+    ``min_before`` asks more of the ``True`` run before a gap: at least that many frames, counting what
+    earlier fills joined to it, so that a long gap is bridged only after an established detection and
+    never after an isolated flicker. Non-causal (a gap is only known to be one once the flag comes back):
+    for offline, per-episode use. Unlike :func:`debounce` it never removes a ``True`` run, and it leaves
+    leading and trailing gaps alone.
     """
     out = np.asarray(flags, bool).copy()
     if max_gap <= 0:
         return out
+    before = 0  # length of the True run ending where the current run starts (fills included)
     for start, stop, value in runs(out):
-        if not value and stop - start <= max_gap and start > 0 and stop < out.size:
+        if value:
+            before += stop - start
+        elif stop - start <= max_gap and start > 0 and stop < out.size and before >= min_before:
             out[start:stop] = True
+            before += stop - start
+        else:
+            before = 0
     return out
 
 
