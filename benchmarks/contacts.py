@@ -84,7 +84,7 @@ def dataset(task: str, n: int, data: Path, seed: int = 0) -> tuple[list[ContactI
     name = f"{task}_n{n}" + (f"_s{seed}" if seed else "")
     root = data / name
     cache = data / f"{name}.decoded.pkl"
-    if not (root / "meta" / "info.json").is_file():
+    if not any((root / "meta" / "episodes").glob("chunk-*/*.parquet")):  # absent, or a recording cut short
         cfg = RecordConfig(
             task=task, num_episodes=n, seed=seed, repo_id=f"local/contacts_{task}", root=str(root), overwrite=True
         )

@@ -33,6 +33,7 @@ from lerobot_dcoda.dataset.conventions import (
     detect_layout,
 )
 from lerobot_dcoda.dataset.reader import (
+    CorruptDataError,
     CorruptVideoError,
     DatasetNotFoundError,
     EpisodeData,
@@ -374,6 +375,16 @@ def test_dataset_missing_offline_says_where_and_creates_nothing(tmp_path, monkey
         open_source("someone/not_here", missing)
     assert str(missing) in str(err.value) and "HF_HUB_OFFLINE" in str(err.value)
     assert not missing.exists() and not missing.parent.exists(), "looking must not create directories"
+
+
+def test_dataset_without_episode_index_is_called_incomplete_not_fetched(sim_ds, tmp_path, monkeypatch):
+    # what a recording killed before its first episodes were finalized leaves behind
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    root = tmp_path / "copy"
+    shutil.copytree(sim_ds, root)
+    shutil.rmtree(root / "meta" / "episodes")
+    with pytest.raises(CorruptDataError, match="incomplete.*episode index.*--overwrite"):
+        open_source("local/sim_small", root)
 
 
 def test_missing_video_file_is_named(sim_ds, tmp_path):

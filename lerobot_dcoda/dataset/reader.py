@@ -10,6 +10,7 @@ with the file or key at fault instead of a stack trace from deep inside LeRobot.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from collections.abc import Iterator, Sequence
@@ -147,6 +148,7 @@ class SourceDataset:
         info = self.root / "meta" / "info.json"
         if not info.is_file():
             self._not_found(root is not None)
+        self._check_complete()
         self.meta = LeRobotDatasetMetadata(repo_id, root=self.root, revision=revision)
         self.revision = self.meta.revision
         self.layout = detect_layout(self.meta.features, overrides)
@@ -162,6 +164,29 @@ class SourceDataset:
         self._check_videos()
 
     # -- checks -----------------------------------------------------------------------------
+    def _check_complete(self) -> None:
+        """Refuse a dataset whose episode index is missing, before LeRobot reads it.
+
+        LeRobot writes ``meta/info.json`` when a dataset is created and the episode index only when its
+        first episodes are finalized, so a recording killed in between (or a partial download) leaves
+        info.json alone. LeRobot then goes to the Hub for the missing files, which fails far from the
+        cause (offline: "offline mode is enabled"; online: a 404 for a local repo id).
+        """
+        try:
+            version = str(json.loads((self.root / "meta" / "info.json").read_text()).get("codebase_version", ""))
+        except (OSError, ValueError):
+            return  # LeRobot's own reading of info.json reports that
+        if not version.startswith("v3"):
+            return  # older layouts keep their index elsewhere; LeRobot says how to convert them
+        episodes = self.root / "meta" / "episodes"
+        if not any(episodes.glob("chunk-*/*.parquet")):
+            raise CorruptDataError(
+                f"Dataset {self.repo_id!r} at {self.root} is incomplete: meta/info.json is there but the episode "
+                f"index ({episodes}/chunk-*/*.parquet) is not, so no episode was finalized (a recording "
+                "interrupted before its first episodes were saved, or a partial download). Record it again "
+                "(`lerobot-dcoda record ... --overwrite`) or download it again."
+            )
+
     def _not_found(self, root_given: bool) -> None:
         where = f"{self.root}" + ("" if root_given else " (the default $HF_LEROBOT_HOME/<repo_id>; pass --root)")
         if hub_offline():
