@@ -78,13 +78,13 @@ def check_truth(data: Path) -> None:
 def dataset(task: str, n: int, data: Path, seed: int = 0) -> tuple[list[ContactInputs], list[np.ndarray]]:
     """Record (or reuse) ``n`` episodes of ``task`` from ``seed``; returns contact inputs and per-arm truth."""
     from lerobot_dcoda.configs import RecordConfig
-    from lerobot_dcoda.dataset.reader import open_source
+    from lerobot_dcoda.dataset.reader import has_episode_index, open_source
     from lerobot_dcoda.dataset.record import record
 
     name = f"{task}_n{n}" + (f"_s{seed}" if seed else "")
     root = data / name
     cache = data / f"{name}.decoded.pkl"
-    if not any((root / "meta" / "episodes").glob("chunk-*/*.parquet")):  # absent, or a recording cut short
+    if not has_episode_index(root):  # absent, or a recording cut short
         cfg = RecordConfig(
             task=task, num_episodes=n, seed=seed, repo_id=f"local/contacts_{task}", root=str(root), overwrite=True
         )

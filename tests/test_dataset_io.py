@@ -38,6 +38,7 @@ from lerobot_dcoda.dataset.reader import (
     DatasetNotFoundError,
     EpisodeData,
     MissingVideoError,
+    has_episode_index,
     open_source,
 )
 from lerobot_dcoda.dataset.sim_features import sim_features
@@ -382,7 +383,9 @@ def test_dataset_without_episode_index_is_called_incomplete_not_fetched(sim_ds, 
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     root = tmp_path / "copy"
     shutil.copytree(sim_ds, root)
+    assert has_episode_index(root)
     shutil.rmtree(root / "meta" / "episodes")
+    assert not has_episode_index(root)
     with pytest.raises(CorruptDataError, match="incomplete.*episode index.*--overwrite"):
         open_source("local/sim_small", root)
 

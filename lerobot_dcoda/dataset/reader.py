@@ -124,6 +124,15 @@ class EpisodeData:
         return {k: v.copy() for k, v in self.frames.items()}
 
 
+def has_episode_index(root: str | Path) -> bool:
+    """Whether a v3 dataset at ``root`` has finalized episodes (``meta/episodes/chunk-*/*.parquet``).
+
+    This is the file LeRobot writes last, so its absence is the mark of a recording cut short or a partial
+    download; callers that reuse a local dataset test it before trusting the folder.
+    """
+    return any((Path(root) / "meta" / "episodes").glob("chunk-*/*.parquet"))
+
+
 class SourceDataset:
     """A local LeRobot dataset opened read-only, with its bimanual layout detected.
 
@@ -178,8 +187,8 @@ class SourceDataset:
             return  # LeRobot's own reading of info.json reports that
         if not version.startswith("v3"):
             return  # older layouts keep their index elsewhere; LeRobot says how to convert them
-        episodes = self.root / "meta" / "episodes"
-        if not any(episodes.glob("chunk-*/*.parquet")):
+        if not has_episode_index(self.root):
+            episodes = self.root / "meta" / "episodes"
             raise CorruptDataError(
                 f"Dataset {self.repo_id!r} at {self.root} is incomplete: meta/info.json is there but the episode "
                 f"index ({episodes}/chunk-*/*.parquet) is not, so no episode was finalized (a recording "
