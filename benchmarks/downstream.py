@@ -1209,7 +1209,10 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
         cfg.task_demos = {**cfg.task_demos, **task_demos}
         changed.append(f"task_demos={canonical(task_demos)}")
     if changed:  # the stored config says the numbers are not the named config's
-        cfg.reduced_vs_paper = cfg.reduced_vs_paper + [f"overridden on the command line: {', '.join(changed)}"]
+        reduced = cfg.reduced_vs_paper
+        if args.steps is not None:  # the named config's step line would state the wrong budget
+            reduced = [re.sub(r"^\d+k? ACT steps", f"{cfg.steps} ACT steps", line) for line in reduced]
+        cfg.reduced_vs_paper = reduced + [f"overridden on the command line: {', '.join(changed)}"]
         cfg.cli_overrides = changed
     bad = [m for m in cfg.methods if m not in METHODS]
     if bad:

@@ -442,6 +442,10 @@ def test_a_run_that_overrides_settings_keeps_off_the_configs_committed_results()
     assert paths() == ("cpu64", "downstream_cpu64.json", "cpu64")
     assert paths("--eval-batch-size", "2", "--num-workers", "1") == paths()
     assert paths("--steps", "3000") == ("cpu64+steps=3000", "downstream_cpu64+steps=3000.json", "cpu64+steps=3000")
+    # what the summary says was reduced states the budget that ran, not the named config's
+    reduced = ds.make_config(parse(["--config", "cpu64", "--steps", "3000"])).reduced_vs_paper
+    assert any(line.startswith("3000 ACT steps") for line in reduced)
+    assert not any(line.startswith("1500 ACT steps") for line in reduced)
     work, results, ledger = paths("--eval-policy", '{"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}')
     assert work == "cpu64" and ledger.startswith("cpu64+eval_policy=") and ledger != "cpu64"
     # a long JSON override: a short name, still one per set of overrides
