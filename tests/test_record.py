@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +18,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from gym_dcoda import rig
 from lerobot_dcoda.cli.main import main
 from lerobot_dcoda.configs import RecordConfig
-from lerobot_dcoda.dataset.record import OutputExistsError, record
+from lerobot_dcoda.dataset.record import OutputExistsError, record, record_staging_dir
 
 
 def _load(cfg: RecordConfig) -> LeRobotDataset:
@@ -104,3 +109,33 @@ def test_cli_record_without_depth_front_camera_and_as_images(tmp_path, capsys):
     # The existing dataset is refused without --overwrite, replaced with it.
     assert main(["record", "--num-episodes", "1", "--repo-id", "local/imgs", "--root", str(root)]) == 1
     assert "already exists" in capsys.readouterr().err
+
+
+def test_a_recording_killed_mid_run_keeps_its_episodes_and_resumes(tmp_path):
+    """SIGKILL (an OOM kill, a session's end) runs no ``finally``: the episodes finished before it must survive."""
+    root = tmp_path / "killed"
+    argv = ["--task", "coordinated_lift_ball", "--num-episodes", "3", "--repo-id", "local/killed", "--root", str(root)]
+    argv += ["--no-depth", "--sim-ground-truth=false", "--wrist-size", "48", "--front-size", "0"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "lerobot_dcoda.cli.main", "record", *argv], env=env)
+    first = record_staging_dir(root) / "episodes" / "000000"
+    deadline = time.monotonic() + 240
+    while not first.is_dir() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert first.is_dir(), "the first episode was never committed"
+    assert not root.exists(), "nothing is at the output path until the dataset is complete"
+    again = RecordConfig(task="coordinated_lift_ball", num_episodes=3, repo_id="local/killed", root=str(root))
+    with pytest.raises(OutputExistsError, match="interrupted recording.*--resume"):
+        record(again)
+    assert main(["record", *argv, "--resume"]) == 0
+    ds = LeRobotDataset("local/killed", root=root, video_backend="pyav")
+    assert ds.meta.total_episodes == 3, "resuming continues the interrupted run to its 3 episodes"
+    meta = json.loads((root / "meta" / "dcoda_record.json").read_text())
+    seeds = [e["seed"] for e in meta["episodes"]]
+    assert len(set(seeds)) == 3 and seeds == sorted(seeds)
+    assert [e["episode_index"] for e in meta["episodes"]] == [0, 1, 2]
+    assert not record_staging_dir(root).exists()
+    lengths = [ep["length"] for ep in ds.meta.episodes]
+    assert sum(lengths) == ds.num_frames and ds[ds.num_frames - 1]["episode_index"].item() == 2
