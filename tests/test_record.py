@@ -76,6 +76,10 @@ def test_existing_root_is_refused_then_resumed(lift_ball_dataset, tmp_path):
     # Source episodes untouched, new one appended: frame 0 of episode 0 is unchanged.
     orig = _load(lift_ball_dataset)
     np.testing.assert_array_equal(ds[0]["observation.state"].numpy(), orig[0]["observation.state"].numpy())
+    # a dataset left without its episode index (killed before finalize) cannot be extended, and says so
+    shutil.rmtree(root / "meta" / "episodes")
+    with pytest.raises(ValueError, match="no finalized episodes.*--overwrite"):
+        record(cfg)
 
 
 def test_cli_record_without_depth_front_camera_and_as_images(tmp_path, capsys):

@@ -13,7 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..configs import RecordConfig
-from .reader import AUTO_FEATURES
+from .reader import AUTO_FEATURES, has_episode_index
 from .sim_features import frame_from_env, sim_features
 from .writer import write_json
 
@@ -86,6 +86,11 @@ def _check_resumable(root: Path, cfg: RecordConfig, features: dict) -> dict:
 
     if not (root / RECORD_META).is_file():
         raise ValueError(f"{root} was not recorded by `lerobot-dcoda record` (no {RECORD_META}); cannot resume it.")
+    if not has_episode_index(root):
+        raise ValueError(
+            f"{root} has no finalized episodes (a recording killed before it saved them, by a version that did not "
+            "yet commit episodes one by one): there is nothing to resume. Pass --overwrite to record it afresh."
+        )
     meta = json.loads((root / RECORD_META).read_text())
     if meta["config"]["task"] != cfg.task:
         raise ValueError(f"{root} holds task {meta['config']['task']!r}, not {cfg.task!r}; cannot resume it.")
