@@ -35,8 +35,10 @@ cell's train and eval seconds are in the JSON's ``cells``; what is reduced vs th
 the JSON under ``config.reduced_vs_paper``); ``cpu64`` is ``cpu`` with ACT trained and evaluated at 64 px (the
 same 128 px demos and augmented sets, area-downscaled: about half the time per cell, so twice the training
 seeds per sitting; its summary is downstream_cpu64.json); ``cpu64te`` evaluates cpu64's trained cells again with
-ACT's temporal ensembling (a query every control step; no training: it shares cpu64's work dir); ``gpu`` is the
-paper's scale
+ACT's temporal ensembling (a query every control step; no training: it shares cpu64's work dir); ``cpu64val``
+is cpu64 at 3000 steps with the paper's checkpoint protocol (every 500-step checkpoint evaluated on 20
+validation episodes from seed 200000, the best one on the test episodes; ``--val-episodes`` adds it to any
+config); ``gpu`` is the paper's scale
 (100 demos, 128 px, the ACT hyperparameters of ``policies/``) for a GPU machine; ``benchmarks/downstream_gpu.sh``
 runs a 10-minute slice of it.
 
@@ -121,6 +123,7 @@ CHUNK = {
     "bimanual_straighten_rope": 60,
 }
 EVAL_SEED = 100000  # `lerobot-dcoda eval`'s default; recording starts at 0
+VAL_SEED = 200000  # checkpoint selection's episodes: neither trained on nor the test episodes
 DONE = ".bench_done.json"
 
 
@@ -154,6 +157,11 @@ class BenchConfig:
     augment_seed: int = 0
     demo_seed: int = 0
     eval_seed: int = EVAL_SEED
+    # The paper's protocol: every checkpoint (each save_freq steps) is evaluated on this many validation episodes
+    # (seeds from val_seed, disjoint from training and test seeds) and the best is evaluated on the test
+    # episodes. 0: the last checkpoint is evaluated, as in the cpu configs, whose cells were measured so.
+    val_episodes: int = 0
+    val_seed: int = VAL_SEED
     front_size: int = 64  # the front camera is recorded but no policy input: small to save rendering
     # Evaluation renders no front camera (0): the policies read only the wrists, and the front view cost ~40%
     # of an evaluation step (lerobot-eval's videos then show both wrist views). Outcomes do not depend on it.
@@ -286,6 +294,24 @@ CONFIGS = {
         name="cpu64te",
         work_name="cpu64",
         eval_policy={"n_action_steps": 1, "temporal_ensemble_coeff": 0.01},
+    ),
+    # cpu64 under the paper's checkpoint protocol: 3000 ACT steps, a checkpoint every 500, each evaluated on 20
+    # validation episodes (seeds 200000+), the best one evaluated on the 50 test episodes. Why: cpu64's fixed
+    # budget favours one task or the other (10 demos, seeds 0-2: from 1500 to 3000 steps lift ball's none goes
+    # 12.0 -> 20.0% and dcoda 18.0 -> 36.0%, while lift tray's none goes 36 -> 26 and 32 -> 20 on seeds 0 and 1),
+    # and the augmented sets, twice the frames, peak later than the originals. ~4 min more per cell than a plain
+    # 3000-step cell (120 validation episodes). Its own work dir: its cells keep their candidates until chosen.
+    "cpu64val": dataclasses.replace(
+        _CPU64,
+        name="cpu64val",
+        steps=3000,
+        save_freq=500,
+        val_episodes=20,
+        reduced_vs_paper=[
+            *[r for r in _CPU64.reduced_vs_paper if "ACT steps" not in r],
+            "3000 ACT steps, a checkpoint every 500 chosen on 20 validation episodes (paper: every 2k up to 260k, "
+            "best of 25 validation episodes)",
+        ],
     ),
     # the paper's scale on a GPU: what differs from the CPU config
     "gpu": dataclasses.replace(
@@ -736,7 +762,15 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         **sampler_settings(cfg, synthesizer_of(method)),
         **({"policy_image_size": cfg.policy_size} if cfg.policy_size != cfg.image_size else {}),
         **({"eval_policy": dict(cfg.eval_policy)} if cfg.eval_policy else {}),
+        # absent when 0, so the cells measured before selection existed keep their settings
+        **({"selection": selection_settings(cfg)} if cfg.val_episodes else {}),
     }
+
+
+def selection_settings(cfg: BenchConfig) -> dict:
+    """What the chosen checkpoint depends on. A training setting: the candidates are dropped after a cell, so
+    another selection needs another training run."""
+    return {"val_episodes": cfg.val_episodes, "val_seed": cfg.val_seed, "save_freq": cfg.save_freq}
 
 
 def mask_settings(cfg: BenchConfig, synthesizer: str | None) -> dict:
@@ -841,14 +875,26 @@ def training_summary(logfile: Path) -> dict:
     return {"final_train_loss": float(loss), "epochs": float(epochs)}
 
 
-def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
-    """``lerobot-dcoda eval`` (lerobot-eval with the gym_dcoda plugin) on the shared evaluation seeds."""
-    out = cdir / "eval"
+def evaluate(
+    cfg: BenchConfig,
+    task: str,
+    policy: Path,
+    cdir: Path,
+    *,
+    episodes: int | None = None,
+    seed: int | None = None,
+    name: str = "eval",
+) -> dict:
+    """``lerobot-dcoda eval`` (lerobot-eval with the gym_dcoda plugin) of the checkpoint ``policy``: on the shared
+    test seeds, unless told others (checkpoint selection's validation episodes)."""
+    episodes = cfg.eval_episodes if episodes is None else episodes
+    seed = cfg.eval_seed if seed is None else seed
+    out = cdir / name
     shutil.rmtree(out, ignore_errors=True)
     cmd = cli(
-        "eval", "--policy-path", str(train / "checkpoints" / "last" / "pretrained_model"), "--task", task,
-        "--n-episodes", str(cfg.eval_episodes), "--batch-size", str(cfg.eval_batch_size), "--device", cfg.device,
-        "--seed", str(cfg.eval_seed), "--wrist-size", str(cfg.policy_size), "--front-size", str(cfg.eval_front_size),
+        "eval", "--policy-path", str(policy), "--task", task,
+        "--n-episodes", str(episodes), "--batch-size", str(min(cfg.eval_batch_size, episodes)), "--device", cfg.device,
+        "--seed", str(seed), "--wrist-size", str(cfg.policy_size), "--front-size", str(cfg.eval_front_size),
         "--output-dir", str(out),
     )  # fmt: skip
     if cfg.policy_size != cfg.image_size:  # the pixels the policy was trained on: a large render, downscaled
@@ -856,10 +902,10 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
     cmd += [f"--policy.{k}={json.dumps(v)}" for k, v in cfg.eval_policy.items()]  # passed on to lerobot-eval
     # Normal: 3-5 s per episode here. A hung or crashed evaluation is killed and run once more; the same seeds,
     # so the retry measures the same episodes.
-    limit = 300 + 30 * cfg.eval_episodes
+    limit = 300 + 30 * episodes
     for attempt in (1, 2):
         try:
-            run_logged(cmd, cdir / "eval.log", timeout=limit)
+            run_logged(cmd, cdir / f"{name.partition('/')[0]}.log", timeout=limit)
             break
         except RuntimeError as err:
             if attempt == 2:
@@ -874,6 +920,36 @@ def evaluate(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> dict:
         successes = []
     rate = sum(successes) / n if successes else float(overall["pc_success"]) / 100.0
     return {"success_rate": rate, "n_episodes": n, "n_success": sum(successes) if successes else round(rate * n)}
+
+
+def checkpoints(train: Path) -> dict[int, Path]:
+    """A training run's kept checkpoints by step (lerobot-train names them by zero-padded step)."""
+    root = train / "checkpoints"
+    return {int(d.name): d / "pretrained_model" for d in sorted(root.iterdir()) if d.name.isdigit()}
+
+
+def select_checkpoint(cfg: BenchConfig, task: str, train: Path, cdir: Path) -> tuple[int, dict]:
+    """The paper's protocol: the checkpoint with the best success on the validation episodes (ties: the later).
+
+    Why: a fixed step budget favours one task or the other (at 10 demos lift ball gains from 1500 to 3000 steps,
+    lift tray loses), and the paper picks each policy's checkpoint on validation episodes. Every method gets
+    the same candidates and episodes, so the budget stays identical. Each checkpoint's rate is stored in
+    ``validation.json`` as it is measured, so an interrupted selection resumes, and a re-evaluation of the
+    cell (other test episodes) reuses the choice after the candidates are gone.
+    """
+    f = cdir / "validation.json"
+    rates = {int(k): v for k, v in json.loads(f.read_text()).items()} if f.is_file() else {}
+    for step, policy in checkpoints(train).items():
+        if step in rates:
+            continue
+        ev = evaluate(cfg, task, policy, cdir, episodes=cfg.val_episodes, seed=cfg.val_seed, name=f"val/{step}")
+        rates[step] = ev["success_rate"]
+        write_json(f, {str(k): v for k, v in sorted(rates.items())})
+        log(f"  validation: step {step}: {100 * ev['success_rate']:.0f}% of {cfg.val_episodes}")
+    if not rates:
+        raise RuntimeError(f"no checkpoint to select under {train / 'checkpoints'}")
+    best = max(rates, key=lambda k: (rates[k], k))
+    return best, {"step": best, "val_episodes": cfg.val_episodes, "val_seed": cfg.val_seed, "val_success": rates}
 
 
 def _trained_data(cdir: Path) -> dict | None:
@@ -914,7 +990,13 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     t0 = time.perf_counter()
     train = train_policy(cfg, work, task.task, dataset, seed, cdir)
     t1 = time.perf_counter()
-    ev = evaluate(cfg, task.task, train, cdir)
+    selection: dict = {}
+    policy = train / "checkpoints" / "last" / "pretrained_model"
+    if cfg.val_episodes:
+        step, selection = select_checkpoint(cfg, task.task, train, cdir)
+        policy = checkpoints(train)[step]
+    t_sel = time.perf_counter()
+    ev = evaluate(cfg, task.task, policy, cdir)
     t2 = time.perf_counter()
     result = {
         "settings": settings,
@@ -922,7 +1004,8 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
         **training_summary(cdir / "train.log"),
         "train_seconds": t1 - t0,  # of this invocation (a resumed cell counts only its remaining steps)
         "training_reused": done_before,
-        "eval_seconds": t2 - t1,
+        "eval_seconds": t2 - t_sel,
+        **({"selection": selection, "selection_seconds": t_sel - t1} if selection else {}),
         "dataset": str(dataset.relative_to(work)) if dataset.is_relative_to(work) else str(dataset),
         "dataset_marker": done_marker(dataset),
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -932,11 +1015,12 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     # Disk: ~70 MB of weights per cell at the CPU size, 3x that with the optimizer state, which only a resume
     # needs; keep the last checkpoint's weights (what was evaluated) and drop the rest.
     ckpts = train / "checkpoints"
-    last = (ckpts / "last").resolve()
+    keep = {(ckpts / "last").resolve(), policy.parent.resolve()}  # what resumes / re-evaluates, what was evaluated
     for d in ckpts.iterdir():
-        if d.name != "last" and d.resolve() != last:
+        if d.name != "last" and d.resolve() not in keep:
             shutil.rmtree(d, ignore_errors=True)
-    (last / "training_state" / "optimizer_state.safetensors").unlink(missing_ok=True)
+    for d in keep:
+        (d / "training_state" / "optimizer_state.safetensors").unlink(missing_ok=True)
     return result
 
 
@@ -1185,13 +1269,14 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
         "batch_size": args.batch_size, "fine_tune_steps": args.fine_tune_steps, "device": args.device,
         "eval_batch_size": args.eval_batch_size, "save_freq": args.save_freq, "augment_workers": args.augment_workers,
         "num_workers": args.num_workers, "policy_image_size": args.policy_image_size,
-        "sampler_steps": args.sampler_steps,
+        "sampler_steps": args.sampler_steps, "val_episodes": args.val_episodes,
     }  # fmt: skip
     changed = []
+    selecting = (args.val_episodes if args.val_episodes is not None else cfg.val_episodes) > 0
     for k, v in overrides.items():
         if v is not None and v != getattr(cfg, k):
             setattr(cfg, k, v)
-            if k not in UNMEASURED:
+            if k not in UNMEASURED or (k == "save_freq" and selecting):  # the candidates of the selection
                 changed.append(f"{k}={v}")
     policy = json_flag("--policy", args.policy)
     eval_policy = json_flag("--eval-policy", args.eval_policy)
@@ -1227,6 +1312,9 @@ def make_config(args: argparse.Namespace) -> BenchConfig:
     most = max(cfg.demos_of(t) for t in cfg.tasks)
     if 2 * most * 2 + cfg.demo_seed >= cfg.eval_seed:  # record tries up to 2 seeds per kept episode
         raise SystemExit("training seeds could reach the evaluation seeds: fewer demos or a larger eval seed")
+    test = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+    if cfg.val_episodes and (cfg.val_seed < test.stop and test.start < cfg.val_seed + cfg.val_episodes):
+        raise SystemExit(f"validation seeds {cfg.val_seed}+ overlap the test seeds {test.start}..{test.stop - 1}")
     return cfg
 
 
@@ -1284,6 +1372,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task-demos", help="JSON task -> training demos where a task needs another number than --demos")
     p.add_argument("--steps", type=int, help="ACT training steps (every method alike)")
     p.add_argument("--eval-episodes", type=int)
+    p.add_argument(
+        "--val-episodes", type=int, help="choose each cell's checkpoint on this many validation episodes (0: the last)"
+    )
     p.add_argument("--eval-batch-size", type=int, help="environments lerobot-eval runs at once")
     p.add_argument("--image-size", type=int, help="wrist camera size as recorded and augmented")
     p.add_argument("--policy-image-size", type=int, help="wrist size ACT trains and is evaluated at (0: image size)")
@@ -1364,9 +1455,10 @@ def main(argv: list[str] | None = None) -> int:
                 failures.append(f"{t}/{m}/{s}: {str(err).splitlines()[0]}")
                 log(f"cell {t} / {m} / seed {s} FAILED: {err}")
                 continue
+            chosen = f", checkpoint {res['selection']['step']} chosen on validation" if "selection" in res else ""
             log(
                 f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
-                f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s)"
+                f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s{chosen})"
             )
         report(widened(cfg, ledger), work, results, plot_path, ledger)
         for f in failures:

@@ -162,6 +162,41 @@ def test_small_policy_view_and_duplicate_control(tmp_path):
         assert "--wrist-render-size 64" in log
 
 
+def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
+    """The paper's protocol (``--val-episodes``): every checkpoint is evaluated on validation seeds, the best is
+    evaluated on the test seeds and kept; the choice survives a re-evaluation of the cell."""
+    ds = _load()
+    work = tmp_path / "work"
+    args = [("4" if a == "5" and TINY[i - 1] == "--steps" else a) for i, a in enumerate(TINY)]
+    args[args.index("--methods") + 1] = "none"
+    args[args.index("--save-freq") + 1] = "2"
+    args[args.index("--demos") + 1] = "1"
+    args += ["--val-episodes", "1", "--work-dir", str(work), "--results", str(tmp_path / "d.json"), "--plot", ""]
+    assert ds.main(args) == 0
+    cell = work / "coordinated_lift_ball" / "cells" / "none_seed0"
+    res = json.loads((cell / "result.json").read_text())
+    sel = res["selection"]
+    assert res["settings"]["selection"] == {"val_episodes": 1, "val_seed": ds.VAL_SEED, "save_freq": 2}
+    assert set(sel["val_success"]) == {"2", "4"} and sel["step"] in (2, 4)
+    best = max(sel["val_success"].values())
+    assert sel["val_success"][str(sel["step"])] == best
+    assert sel["step"] == 4 or sel["val_success"]["4"] < best  # ties go to the later checkpoint
+    # each candidate ran on the validation seed, the test evaluation on the chosen checkpoint and the test seed
+    val_log = (cell / "val.log").read_text()
+    assert val_log.count(f"--seed {ds.VAL_SEED} ") == 2
+    chosen = f"{sel['step']:06d}"
+    assert f"checkpoints/{chosen}/pretrained_model --task" in (cell / "eval.log").read_text()
+    kept = {d.name for d in (cell / "train" / "checkpoints").iterdir()}
+    assert kept == {"last", chosen, "000004"}
+    # a re-evaluation of the cell (other test episodes) makes the same choice without validating again
+    before = (cell / "validation.json").read_bytes()
+    cfg = ds.make_config(ds.build_parser().parse_args(args))
+    assert ds.select_checkpoint(cfg, "coordinated_lift_ball", cell / "train", cell)[0] == sel["step"]
+    assert (cell / "validation.json").read_bytes() == before and (cell / "val.log").read_text() == val_log
+    with pytest.raises(SystemExit, match="overlap the test seeds"):
+        ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val", "--eval-episodes", "100001"]))
+
+
 def test_partial_results_are_reported(tmp_path, capsys):
     """Finished cells are summarised; unfinished ones are listed as missing and shown as such in the table."""
     ds = _load()
