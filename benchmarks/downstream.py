@@ -859,6 +859,7 @@ def train_policy(cfg: BenchConfig, work: Path, task: str, dataset: Path, seed: i
         except RuntimeError as err:
             log(f"  resume failed ({str(err).splitlines()[0]}); training again from scratch")
     shutil.rmtree(train, ignore_errors=True)
+    (cdir / "validation.json").unlink(missing_ok=True)  # rates of checkpoints that no longer exist
     run_logged(fresh, logfile)
     if (trained_step(train) or 0) < cfg.steps:
         raise RuntimeError(f"lerobot-train ended before step {cfg.steps}; see {logfile}")
@@ -1013,7 +1014,8 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     write_json(cdir / "result.json", result)
     write_json(ledger_file(ledger, task.task, method, seed), result)
     # Disk: ~70 MB of weights per cell at the CPU size, 3x that with the optimizer state, which only a resume
-    # needs; keep the last checkpoint's weights (what was evaluated) and drop the rest.
+    # needs; keep the weights of the last checkpoint (what tells a rerun the cell is trained) and of the one
+    # evaluated (the same, unless chosen on validation), and drop the rest.
     ckpts = train / "checkpoints"
     keep = {(ckpts / "last").resolve(), policy.parent.resolve()}  # what resumes / re-evaluates, what was evaluated
     for d in ckpts.iterdir():
