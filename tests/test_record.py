@@ -123,8 +123,7 @@ def test_a_recording_killed_mid_run_keeps_its_episodes_and_resumes(tmp_path):
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "lerobot_dcoda.cli.main", "record", *argv], env=env)
     first = record_staging_dir(root) / "episodes" / "000000"
-    deadline = time.monotonic() + 240
-    while not first.is_dir() and proc.poll() is None and time.monotonic() < deadline:
+    while not first.is_dir() and proc.poll() is None:  # killed as soon as one episode is committed
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()

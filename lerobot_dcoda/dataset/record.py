@@ -15,7 +15,7 @@ from tqdm import tqdm
 from ..configs import RecordConfig
 from .reader import AUTO_FEATURES, has_episode_index
 from .sim_features import frame_from_env, sim_features
-from .writer import write_json
+from .writer import write_episode_dataset, write_json
 
 RECORD_META = "meta/dcoda_record.json"
 RIG_META = "meta/dcoda_rig.json"
@@ -58,25 +58,11 @@ def _save_episode(frames: list[dict], ep_dir: Path, cfg: RecordConfig, fps: int,
     killed mid-run (SIGKILL, OOM, a session's end) loses every episode of one long-lived dataset. Finished
     one-episode datasets survive anything; ``aggregate_datasets`` joins them at the end by stream copy.
     """
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     partial = ep_dir.with_name(ep_dir.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
-    ds = LeRobotDataset.create(
-        cfg.repo_id,
-        fps=fps,
-        features=json.loads(json.dumps(features)),
-        root=partial,
-        robot_type="dcoda_bimanual_ur5e",
-        use_videos=cfg.video,
+    write_episode_dataset(
+        partial, cfg.repo_id, frames, fps=fps, features=features, robot_type="dcoda_bimanual_ur5e", use_videos=cfg.video
     )
-    try:
-        for f in frames:
-            ds.add_frame(f)
-        ds.save_episode()
-    finally:
-        ds.finalize()
-    shutil.rmtree(partial / "images", ignore_errors=True)  # LeRobot's scratch folders, not part of a dataset
     os.replace(partial, ep_dir)  # the commit point of this episode
 
 

@@ -26,7 +26,7 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any
@@ -257,31 +257,41 @@ def _write_twin(
     repo_id: str,
     encoders: tuple[Any, Any, bool],
 ) -> None:
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     features = source.features
     depth_keys = list(source.meta.depth_keys)
     n = check_episode(aug, features, depth_keys)
     rgb_enc, depth_enc, _ = encoders
-    ds = LeRobotDataset.create(
+    write_episode_dataset(
+        ep_dir,
         repo_id,
+        (_lerobot_frame(aug, t, features, depth_keys) for t in range(n)),
         fps=source.fps,
-        features=json.loads(json.dumps(features)),
-        root=ep_dir,
+        features=features,
         robot_type=source.robot_type,
         use_videos=bool(source.meta.video_keys),
         rgb_encoder=rgb_enc,
         depth_encoder=depth_enc,
         video_backend="pyav",
     )
+
+
+def write_episode_dataset(
+    root: Path, repo_id: str, frames: Iterable[dict[str, Any]], *, features: Mapping[str, Any], **create: Any
+) -> None:
+    """One finished one-episode LeRobot dataset at ``root``: the unit that augment and record commit, because a
+    finished dataset survives a kill, while LeRobot's long-lived writer loses what it buffered until finalize."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset.create(repo_id, features=json.loads(json.dumps(features)), root=root, **create)
     try:
-        for t in range(n):
-            ds.add_frame(_lerobot_frame(aug, t, features, depth_keys))
+        for frame in frames:
+            ds.add_frame(frame)
         ds.save_episode()
     finally:
         ds.finalize()
     # LeRobot keeps empty per-camera scratch folders under images/; they are not part of a dataset.
-    shutil.rmtree(ep_dir / "images", ignore_errors=True)
+    shutil.rmtree(root / "images", ignore_errors=True)
 
 
 def _assemble(
