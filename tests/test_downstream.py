@@ -7,6 +7,8 @@ produces mean nothing. The report test fakes finished cells to check what a part
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
 import importlib.util
 import json
 import math
@@ -30,6 +32,13 @@ def _load():
     return mod
 
 
+def _part(name: str):
+    """One of the benchmark's modules under benchmarks/_downstream/ (importable once the script put benchmarks/ on
+    sys.path)."""
+    _load()
+    return importlib.import_module(f"_downstream.{name}")
+
+
 TINY = [
     "--config", "cpu", "--tasks", "coordinated_lift_ball", "--methods", "none,identity", "--seeds", "0",
     "--demos", "2", "--steps", "5", "--save-freq", "5", "--batch-size", "2", "--eval-episodes", "1",
@@ -39,6 +48,8 @@ TINY = [
 
 def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     ds = _load()
+    configs = _part("configs")
+    cells = _part("cells")
     work, results = tmp_path / "work", tmp_path / "downstream.json"
     args = TINY + ["--work-dir", str(work), "--results", str(results), "--plot", str(tmp_path / "downstream.png")]
     assert ds.main(args) == 0
@@ -61,17 +72,17 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     }  # fmt: skip
     assert view["total_frames"] == info["total_frames"] and view["total_episodes"] == 4
 
-    cells = sorted((work / "coordinated_lift_ball" / "cells").glob("*/result.json"))
-    assert len(cells) == 2
+    result_files = sorted((work / "coordinated_lift_ball" / "cells").glob("*/result.json"))
+    assert len(result_files) == 2
     # contents, not modification times: a rerun would rewrite result.json (finished_at) and append to train.log
-    before = {p: p.read_bytes() for p in cells}
-    train_logs = {p: (p.parent / "train.log").read_bytes() for p in cells}
+    before = {p: p.read_bytes() for p in result_files}
+    train_logs = {p: (p.parent / "train.log").read_bytes() for p in result_files}
     capsys.readouterr()
     assert ds.main(args) == 0  # the second invocation reuses every finished cell: nothing is trained again
     out = capsys.readouterr().out
     assert out.count("done before, reusing its result") == 2
-    assert {p: p.read_bytes() for p in cells} == before
-    assert {p: (p.parent / "train.log").read_bytes() for p in cells} == train_logs
+    assert {p: p.read_bytes() for p in result_files} == before
+    assert {p: (p.parent / "train.log").read_bytes() for p in result_files} == train_logs
 
     # a fresh checkout has no work dir but the committed ledger beside the results: nothing runs again
     ledger = tmp_path / "downstream_cells" / "cpu" / "coordinated_lift_ball"
@@ -89,15 +100,15 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert ds.main(more) == 0
     cell = work / "coordinated_lift_ball" / "cells" / "none_seed0"
     assert json.loads((cell / "result.json").read_text())["settings"]["steps"] == 6
-    assert ds.trained_step(cell / "train") == 6
+    assert cells.trained_step(cell / "train") == 6
 
     # other evaluation only (2 episodes, and ACT's temporal ensembling): the trained policy is evaluated again,
     # not trained again, and lerobot-eval really ran it with the overrides (its logged config says so). Either
     # change alone is evaluation-only too (one lerobot-eval run fewer than testing each through main):
     settings = json.loads((cell / "result.json").read_text())["settings"]
     for change in ({"eval_episodes": 2}, {"eval_policy": {"n_action_steps": 1}}, {"eval_seed": 7}):
-        assert ds.training_settings({**settings, **change}) == ds.training_settings(settings), change
-    assert ds.training_settings({**settings, "steps": 7}) != ds.training_settings(settings)
+        assert configs.training_settings({**settings, **change}) == configs.training_settings(settings), change
+    assert configs.training_settings({**settings, "steps": 7}) != configs.training_settings(settings)
     log_before = (cell / "train.log").read_bytes()
     more[more.index("--eval-episodes") + 1] = "2"
     te = more + ["--eval-policy", json.dumps({"n_action_steps": 1, "temporal_ensemble_coeff": 0.01})]
@@ -166,6 +177,8 @@ def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
     """The paper's protocol (``--val-episodes``): every checkpoint is evaluated on validation seeds, the best is
     evaluated on the test seeds and kept; the choice survives a re-evaluation of the cell."""
     ds = _load()
+    configs = _part("configs")
+    cells = _part("cells")
     work = tmp_path / "work"
     args = [("4" if a == "5" and TINY[i - 1] == "--steps" else a) for i, a in enumerate(TINY)]
     args[args.index("--methods") + 1] = "none"
@@ -176,14 +189,14 @@ def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
     cell = work / "coordinated_lift_ball" / "cells" / "none_seed0"
     res = json.loads((cell / "result.json").read_text())
     sel = res["selection"]
-    assert res["settings"]["selection"] == {"val_episodes": 1, "val_seed": ds.VAL_SEED, "save_freq": 2}
+    assert res["settings"]["selection"] == {"val_episodes": 1, "val_seed": configs.VAL_SEED, "save_freq": 2}
     assert set(sel["val_success"]) == {"2", "4"} and sel["step"] in (2, 4)
     best = max(sel["val_success"].values())
     assert sel["val_success"][str(sel["step"])] == best
     assert sel["step"] == 4 or sel["val_success"]["4"] < best  # ties go to the later checkpoint
     # each candidate ran on the validation seed, the test evaluation on the chosen checkpoint and the test seed
     val_log = (cell / "val.log").read_text()
-    assert val_log.count(f"--seed {ds.VAL_SEED} ") == 2
+    assert val_log.count(f"--seed {configs.VAL_SEED} ") == 2
     chosen = f"{sel['step']:06d}"
     assert f"checkpoints/{chosen}/pretrained_model --task" in (cell / "eval.log").read_text()
     kept = {d.name for d in (cell / "train" / "checkpoints").iterdir()}
@@ -191,7 +204,7 @@ def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
     # a re-evaluation of the cell (other test episodes) makes the same choice without validating again
     before = (cell / "validation.json").read_bytes()
     cfg = ds.make_config(ds.build_parser().parse_args(args))
-    assert ds.select_checkpoint(cfg, "coordinated_lift_ball", cell / "train", cell)[0] == sel["step"]
+    assert cells.select_checkpoint(cfg, "coordinated_lift_ball", cell / "train", cell)[0] == sel["step"]
     assert (cell / "validation.json").read_bytes() == before and (cell / "val.log").read_text() == val_log
     with pytest.raises(SystemExit, match="overlap the test seeds"):
         ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val", "--eval-episodes", "100001"]))
@@ -200,16 +213,18 @@ def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
 def test_partial_results_are_reported(tmp_path, capsys):
     """Finished cells are summarised; unfinished ones are listed as missing and shown as such in the table."""
     ds = _load()
+    configs = _part("configs")
+    cells = _part("cells")
     work = tmp_path / "work"
     cfg = ds.make_config(ds.build_parser().parse_args([]))
     for method, seed, rate in (("none", 0, 0.2), ("none", 1, 0.4), ("dcoda", 0, 0.6)):
-        cdir = ds.cell_dir(work, "coordinated_lift_ball", method, seed)
+        cdir = cells.cell_dir(work, "coordinated_lift_ball", method, seed)
         cdir.mkdir(parents=True)
-        result = {"settings": ds.cell_settings(cfg, "coordinated_lift_ball", method, seed), "success_rate": rate}
+        result = {"settings": configs.cell_settings(cfg, "coordinated_lift_ball", method, seed), "success_rate": rate}
         result |= {"n_episodes": 30, "n_success": round(30 * rate)}
         (cdir / "result.json").write_text(json.dumps(result))
     # a cell run with other settings does not count
-    stale = ds.cell_dir(work, "coordinated_lift_ball", "dmd", 0)
+    stale = cells.cell_dir(work, "coordinated_lift_ball", "dmd", 0)
     stale.mkdir(parents=True)
     (stale / "result.json").write_text(json.dumps({"settings": {"steps": 1}, "success_rate": 1.0}))
 
@@ -221,7 +236,7 @@ def test_partial_results_are_reported(tmp_path, capsys):
     assert not data["complete"]
     assert {"task": "coordinated_lift_ball", "method": "dmd", "seed": 0} in data["missing"]
     # the issue's seven methods are due; the diagnostics, never run here, are neither columns nor missing
-    assert len(data["missing"]) == 3 * len(ds.ISSUE_METHODS) * 3 - 3 and len(ds.ISSUE_METHODS) == 7
+    assert len(data["missing"]) == 3 * len(configs.ISSUE_METHODS) * 3 - 3 and len(configs.ISSUE_METHODS) == 7
     assert data["methods"] == ["none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data"]
     out = capsys.readouterr().out
     assert "30.0 ± 10.0 (2/3)" in out and "60.0 ± 0.0 (1/3)" in out and "—" in out
@@ -229,13 +244,16 @@ def test_partial_results_are_reported(tmp_path, capsys):
 
     assert ds.main(["--work-dir", str(work), "--results", str(results), "--dry-run"]) == 0
     listing = capsys.readouterr().out
-    n = 3 * len(ds.ISSUE_METHODS) * 3
+    n = 3 * len(configs.ISSUE_METHODS) * 3
     assert f"{n - 3} of {n} cells to run" in listing
 
 
 def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
     """A run of one cell ends by writing the summary: it must keep the cells other runs measured."""
     ds = _load()
+    configs = _part("configs")
+    cells = _part("cells")
+    report = _part("report")
     work, ledger = tmp_path / "work", tmp_path / "downstream_cells" / "cpu"
     full = ds.make_config(ds.build_parser().parse_args([]))
     for task, method, seed, rate in (
@@ -243,12 +261,12 @@ def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
         ("coordinated_lift_tray", "dcoda", 3, 0.6),
         ("coordinated_lift_tray", "duplicate", 1, 0.1),
     ):
-        f = ds.ledger_file(ledger, task, method, seed)
+        f = cells.ledger_file(ledger, task, method, seed)
         f.parent.mkdir(parents=True, exist_ok=True)
-        res = {"settings": ds.cell_settings(full, task, method, seed), "success_rate": rate, "n_episodes": 50}
+        res = {"settings": configs.cell_settings(full, task, method, seed), "success_rate": rate, "n_episodes": 50}
         f.write_text(json.dumps(res))
     narrow = ds.make_config(ds.build_parser().parse_args(["--tasks", "coordinated_lift_ball", "--methods", "none"]))
-    cfg = ds.widened(narrow, ledger)
+    cfg = report.widened(narrow, ledger)
     assert cfg.tasks == ["coordinated_lift_ball", "coordinated_lift_tray"]
     assert cfg.methods == ["none", "dcoda", "duplicate"] and cfg.seeds == [0, 1, 2, 3]
     results = tmp_path / "downstream.json"
@@ -264,15 +282,15 @@ def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
 
 def test_training_summary_reads_the_last_logged_step(tmp_path):
     """The loss / epoch parsed from a lerobot-train log (lines as lerobot 0.6.1 prints them)."""
-    ds = _load()
+    cells = _part("cells")
     log = tmp_path / "train.log"
     log.write_text(
         "INFO 2026-12-16 05:40:01 ot_train.py:641 step:800 smpl:6K ep:76 epch:7.62 loss:5.797 grdn:80.1 lr:1.0e-04\n"
         "INFO 2026-12-16 05:43:02 ot_train.py:641 step:1K smpl:8K ep:95 epch:9.52 loss:3.726 grdn:61.0 lr:1.0e-04\n"
     )
-    assert ds.training_summary(log) == {"final_train_loss": 3.726, "epochs": 9.52}
+    assert cells.training_summary(log) == {"final_train_loss": 3.726, "epochs": 9.52}
     log.write_text("no step logged yet\n")
-    assert ds.training_summary(log) == {}
+    assert cells.training_summary(log) == {}
 
 
 @pytest.mark.parametrize(
@@ -288,15 +306,15 @@ def test_mask_settings_reach_only_mask_reading_cells(field, measured, gpu, other
     """A mask setting changes what dcoda / dmd / warp synthesize, so a config with another value has other
     cells for those methods; the CPU config keeps the value its cells were measured under, and their settings
     carry no key for it (so its finished cells in the ledger stay what they were)."""
-    ds = _load()
-    cpu = ds.CONFIGS["cpu"]
-    assert getattr(cpu, field) == measured and getattr(ds.CONFIGS["gpu"], field) == gpu
-    changed = ds.dataclasses.replace(cpu, **{field: other})
+    configs = _part("configs")
+    cpu = configs.CONFIGS["cpu"]
+    assert getattr(cpu, field) == measured and getattr(configs.CONFIGS["gpu"], field) == gpu
+    changed = dataclasses.replace(cpu, **{field: other})
     for method in ("dcoda", "dmd", "warp"):
-        assert field not in ds.cell_settings(cpu, "coordinated_lift_ball", method, 0)
-        assert ds.cell_settings(changed, "coordinated_lift_ball", method, 0)[field] == key_value
+        assert field not in configs.cell_settings(cpu, "coordinated_lift_ball", method, 0)
+        assert configs.cell_settings(changed, "coordinated_lift_ball", method, 0)[field] == key_value
     for method in ("none", "identity", "oracle", "more_data"):
-        assert ds.cell_settings(changed, "coordinated_lift_ball", method, 0) == ds.cell_settings(
+        assert configs.cell_settings(changed, "coordinated_lift_ball", method, 0) == configs.cell_settings(
             cpu, "coordinated_lift_ball", method, 0
         )
 
@@ -306,14 +324,15 @@ def test_the_sampler_steps_reach_only_the_learned_cells():
     carry no key for it, so the ledger's finished cells stay valid; another number is its own cell for dcoda and
     dmd only, and the command line's --sampler-steps is an override with its own ledger."""
     ds = _load()
-    cpu, cpu64, gpu = ds.CONFIGS["cpu"], ds.CONFIGS["cpu64"], ds.CONFIGS["gpu"]
+    configs = _part("configs")
+    cpu, cpu64, gpu = configs.CONFIGS["cpu"], configs.CONFIGS["cpu64"], configs.CONFIGS["gpu"]
     assert cpu.sampler_steps == cpu64.sampler_steps == 10 and gpu.sampler_steps == 1
-    one = ds.dataclasses.replace(cpu64, sampler_steps=1)
+    one = dataclasses.replace(cpu64, sampler_steps=1)
     for method in ("dcoda", "dmd"):
-        assert "num_inference_steps" not in ds.cell_settings(cpu64, "coordinated_lift_tray", method, 0)
-        assert ds.cell_settings(one, "coordinated_lift_tray", method, 0)["num_inference_steps"] == 1
+        assert "num_inference_steps" not in configs.cell_settings(cpu64, "coordinated_lift_tray", method, 0)
+        assert configs.cell_settings(one, "coordinated_lift_tray", method, 0)["num_inference_steps"] == 1
     for method in ("none", "identity", "warp", "oracle", "more_data"):
-        assert ds.cell_settings(one, "coordinated_lift_tray", method, 0) == ds.cell_settings(
+        assert configs.cell_settings(one, "coordinated_lift_tray", method, 0) == configs.cell_settings(
             cpu64, "coordinated_lift_tray", method, 0
         )
     cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64", "--sampler-steps", "1"]))
@@ -326,16 +345,17 @@ def test_the_committed_cells_fine_tunes_are_still_the_bundled_models():
     ledger's cells valid; a re-trained bundled model would fail here, and its cells would have to run again."""
     import hashlib
 
-    ds = _load()
-    cells = sorted((ROOT / "benchmarks" / "results" / "downstream_cells" / "cpu64").glob("*/d*_seed*.json"))
-    assert cells
-    for f in cells:
+    configs = _part("configs")
+    datasets = _part("datasets")
+    ledger = sorted((ROOT / "benchmarks" / "results" / "downstream_cells" / "cpu64").glob("*/d*_seed*.json"))
+    assert ledger
+    for f in ledger:
         source = json.loads(f.read_text())["dataset_marker"]["params"]["source"]
         variant = source["synthesizer"]
         # Task.model's parameters of the cpu64 fine-tunes
         params = {
-            "variant": variant, "init": ds.MODEL_INIT[variant], "denoiser_steps": 300, "autoencoder_steps": 0,
-            "demos": source["demos"], "init_fingerprint": ds.model_fingerprint(ds.MODEL_INIT[variant]),
+            "variant": variant, "init": configs.MODEL_INIT[variant], "denoiser_steps": 300, "autoencoder_steps": 0,
+            "demos": source["demos"], "init_fingerprint": datasets.model_fingerprint(configs.MODEL_INIT[variant]),
         }  # fmt: skip
         expected = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
         assert source["model_fingerprint"] == expected, f.name
@@ -344,9 +364,10 @@ def test_the_committed_cells_fine_tunes_are_still_the_bundled_models():
 def test_a_fine_tunes_fingerprint_is_its_parameters_not_its_files(tmp_path):
     """A rebuilt fine-tune (same parameters, other sample grids/logs/paths) keeps its fingerprint, so a fresh
     checkout's rebuild does not invalidate finished cells; other parameters or another bundled init change it."""
-    mod = _load()
-    bundled = mod.model_fingerprint("bundled:dmd")
-    assert bundled is not None and bundled != mod.model_fingerprint("bundled")
+    runner = _part("runner")
+    datasets = _part("datasets")
+    bundled = datasets.model_fingerprint("bundled:dmd")
+    assert bundled is not None and bundled != datasets.model_fingerprint("bundled")
 
     def fine_tune(name: str, steps: int, extra: bytes) -> str:
         d = tmp_path / name
@@ -354,13 +375,13 @@ def test_a_fine_tunes_fingerprint_is_its_parameters_not_its_files(tmp_path):
         (d / "samples.png").write_bytes(extra)  # what a rebuild never reproduces byte for byte
         (d / "model_index.json").write_text(json.dumps({"root": str(d)}))
         params = {"variant": "dmd", "denoiser_steps": steps, "init_fingerprint": bundled}
-        (d / mod.DONE).write_text(json.dumps({"params": params, "seconds": 1.0}))
-        return mod.model_fingerprint(str(d))
+        (d / runner.DONE).write_text(json.dumps({"params": params, "seconds": 1.0}))
+        return datasets.model_fingerprint(str(d))
 
     first = fine_tune("a", 300, b"x" * 10)
     assert fine_tune("b", 300, b"y" * 99) == first
     assert fine_tune("c", 301, b"x" * 10) != first
-    assert mod.model_fingerprint(str(tmp_path / "missing")) is None
+    assert datasets.model_fingerprint(str(tmp_path / "missing")) is None
 
 
 def test_every_variants_augment_flags_parse_into_a_valid_config():
@@ -369,13 +390,13 @@ def test_every_variants_augment_flags_parse_into_a_valid_config():
     from lerobot_dcoda.cli.args import parse
     from lerobot_dcoda.configs import AugmentConfig
 
-    mod = _load()
+    configs = _part("configs")
     base = ["--repo-id", "local/x", "--output-repo-id", "local/y"]
-    for method, (synthesizer, flags) in mod.VARIANTS.items():
-        assert method in mod.METHODS and synthesizer in mod.SYNTHESIZERS
+    for method, (synthesizer, flags) in configs.VARIANTS.items():
+        assert method in configs.METHODS and synthesizer in configs.SYNTHESIZERS
         cfg = parse(AugmentConfig, [*base, "--synthesizer", synthesizer, *flags], prog="augment")
         assert cfg.synthesizer == synthesizer
-    nomove = parse(AugmentConfig, [*base, *mod.VARIANTS["identity_nomove"][1]], prog="augment")
+    nomove = parse(AugmentConfig, [*base, *configs.VARIANTS["identity_nomove"][1]], prog="augment")
     assert nomove.max_translation <= 1e-4 and float(nomove.rotation_bound) == 0.0
 
 
@@ -383,23 +404,23 @@ def test_gaps_are_paired_on_the_training_seeds_both_methods_have():
     """dcoda - none is taken seed by seed on the seeds both ran (a seed only one method ran does not count),
     with its seed spread and the evaluation's binomial noise; the target pairs dcoda with dmd on their own
     shared seeds."""
-    ds = _load()
+    report = _part("report")
     success = {"t": {"none": [0.2, 0.4], "dcoda": [0.6, 0.4, 1.0], "dmd": [0.2]}}
     seeds_of = {"t": {"none": [0, 1], "dcoda": [0, 1, 2], "dmd": [1]}}
-    vs = ds.paired(success, seeds_of, episodes=50)
+    vs = report.paired(success, seeds_of, episodes=50)
     dcoda = vs["t"]["dcoda"]
     assert dcoda["seeds"] == [0, 1] and dcoda["diff"] == pytest.approx([40.0, 0.0])
     assert dcoda["mean"] == pytest.approx(20.0) and dcoda["se_seeds"] == pytest.approx(20.0)
     # pooled rates 0.5 and 0.3 over 2 x 50 episodes each
     assert dcoda["se_eval"] == pytest.approx(100 * ((0.25 + 0.21) / 100) ** 0.5)
     assert vs["t"]["dmd"]["seeds"] == [1] and vs["t"]["dmd"]["se_seeds"] is None
-    goal = ds.target(success, seeds_of, 50, ["t", "u"])
+    goal = report.target(success, seeds_of, 50, ["t", "u"])
     assert goal["tasks"] == ["t"] and not goal["complete"]
     assert goal["dcoda_minus_none"] == pytest.approx(20.0) and goal["dcoda_minus_dmd"] == pytest.approx(20.0)
     assert goal["met"] is True
     success["t"]["dmd"] = [0.8]  # dmd ahead on the seed they share: the target is not met
-    assert ds.target(success, seeds_of, 50, ["t"])["met"] is False
-    assert ds.target({"t": {"none": [0.1]}}, {"t": {"none": [0]}}, 50, ["t"]) == {"tasks": [], "met": None}
+    assert report.target(success, seeds_of, 50, ["t"])["met"] is False
+    assert report.target({"t": {"none": [0.1]}}, {"t": {"none": [0]}}, 50, ["t"]) == {"tasks": [], "met": None}
 
 
 def test_a_hung_child_is_killed_with_its_workers(tmp_path):
@@ -407,12 +428,12 @@ def test_a_hung_child_is_killed_with_its_workers(tmp_path):
     after the timeout the whole process group goes, grandchildren included, and the cell fails."""
     import time
 
-    ds = _load()
+    runner = _part("runner")
     pid_file = tmp_path / "worker.pid"
     hang = ["bash", "-c", f"sleep 300 & echo $! > {pid_file}; wait"]
     t0 = time.monotonic()
     with pytest.raises(RuntimeError, match="timed out after 2 s"):
-        ds.run_logged(hang, tmp_path / "hang.log", timeout=2)
+        runner.run_logged(hang, tmp_path / "hang.log", timeout=2)
     assert time.monotonic() - t0 < 30
     worker = int(pid_file.read_text())
 
@@ -426,10 +447,10 @@ def test_a_hung_child_is_killed_with_its_workers(tmp_path):
     while alive(worker) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not alive(worker)  # the grandchild is gone too
-    ds.run_logged(["bash", "-c", "echo fine"], tmp_path / "ok.log", timeout=30)  # a quick child is unaffected
+    runner.run_logged(["bash", "-c", "echo fine"], tmp_path / "ok.log", timeout=30)  # a quick child is unaffected
     assert "fine" in (tmp_path / "ok.log").read_text()
     with pytest.raises(RuntimeError, match="exit 3"):
-        ds.run_logged(["bash", "-c", "exit 3"], tmp_path / "bad.log", timeout=30)
+        runner.run_logged(["bash", "-c", "exit 3"], tmp_path / "bad.log", timeout=30)
 
 
 def test_a_task_can_have_its_own_number_of_demos(tmp_path):
@@ -439,15 +460,18 @@ def test_a_task_can_have_its_own_number_of_demos(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     ds = _load()
-    cpu64 = ds.CONFIGS["cpu64"]
+    configs = _part("configs")
+    datasets = _part("datasets")
+    cells = _part("cells")
+    cpu64 = configs.CONFIGS["cpu64"]
     assert cpu64.demos_of("dual_push_buttons") == 30 and cpu64.demos_of("coordinated_lift_ball") == 10
-    assert ds.cell_settings(cpu64, "dual_push_buttons", "none", 0)["demos"] == 30
+    assert configs.cell_settings(cpu64, "dual_push_buttons", "none", 0)["demos"] == 30
     ledger = ROOT / "benchmarks" / "results" / "downstream_cells" / "cpu64"
     kept = 0
     for task in ("coordinated_lift_ball", "coordinated_lift_tray"):
         for f in sorted((ledger / task).glob("*_seed*.json")):
             method, _, seed = f.stem.rpartition("_seed")
-            assert ds.finished(tmp_path / "none", cpu64, task, method, int(seed), ledger) is not None, f
+            assert cells.finished(tmp_path / "none", cpu64, task, method, int(seed), ledger) is not None, f
             kept += 1
     assert kept >= 15  # lift ball's 15 cells at least
 
@@ -457,7 +481,7 @@ def test_a_task_can_have_its_own_number_of_demos(tmp_path):
         ds.make_config(parse(["--tasks", "coordinated_lift_ball", "--task-demos", '{"coordinated_lift_tray": 3}']))
     cfg = ds.make_config(parse(TINY + ["--task-demos", '{"coordinated_lift_ball": 1}']))
     assert cfg.demos_of("coordinated_lift_ball") == 1 and cfg.demos == 2
-    root = ds.Task(cfg, tmp_path / "work", "coordinated_lift_ball").demos()
+    root = datasets.Task(cfg, tmp_path / "work", "coordinated_lift_ball").demos()
     assert LeRobotDataset("d", root=root).meta.total_episodes == 1
 
 
