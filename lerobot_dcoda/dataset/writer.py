@@ -257,7 +257,8 @@ def _write_twin(
     repo_id: str,
     encoders: tuple[Any, Any, bool],
 ) -> None:
-
+    """The twin in the source's own features, fps and encoders: checked first, so a twin that does not match
+    the source fails here and never reaches the merged dataset."""
     features = source.features
     depth_keys = list(source.meta.depth_keys)
     n = check_episode(aug, features, depth_keys)
