@@ -222,6 +222,8 @@ def test_partial_results_are_reported(tmp_path, capsys):
         cdir.mkdir(parents=True)
         result = {"settings": configs.cell_settings(cfg, "coordinated_lift_ball", method, seed), "success_rate": rate}
         result |= {"n_episodes": 30, "n_success": round(30 * rate)}
+        if (method, seed) == ("none", 1):  # one cell chose its checkpoint on validation episodes
+            result["selection"] = {"step": 2500, "val_episodes": 20, "val_success": {"2500": 0.5, "3000": 0.3}}
         (cdir / "result.json").write_text(json.dumps(result))
     # a cell run with other settings does not count
     stale = cells.cell_dir(work, "coordinated_lift_ball", "dmd", 0)
@@ -240,6 +242,8 @@ def test_partial_results_are_reported(tmp_path, capsys):
     assert data["methods"] == ["none", "dcoda", "dmd", "identity", "warp", "oracle", "more_data"]
     out = capsys.readouterr().out
     assert "30.0 ± 10.0 (2/3)" in out and "60.0 ± 0.0 (1/3)" in out and "—" in out
+    chosen = out.split("checkpoint chosen on validation")[1].splitlines()
+    assert next(r for r in chosen if r.startswith("coordinated_lift_ball")).split()[1:4] == ["—", "/", "2500"]
     assert math.isclose(data["cells"][0]["success_rate"], 0.2)
 
     assert ds.main(["--work-dir", str(work), "--results", str(results), "--dry-run"]) == 0

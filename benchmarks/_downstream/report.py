@@ -142,6 +142,15 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     if cell_s:
         print(f"cell time (train + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
               f"max {max(cell_s) / 60:.1f} min")  # fmt: skip
+    chosen = {(c["task"], c["method"], c["seed"]): c["selection"]["step"] for c in data["cells"] if "selection" in c}
+    if chosen:
+        # which checkpoint validation picked tells whether a method needed the longer budget
+        print(f"\ncheckpoint chosen on validation (ACT step per seed {cfg.seeds}; '—' = not done)")
+        crows = [
+            [task] + [" / ".join(str(chosen.get((task, m, s), "—")) for s in cfg.seeds) for m in cfg.methods]
+            for task in cfg.tasks
+        ]
+        print(table(crows, ["task"] + list(cfg.methods)))
     vs = paired(success, data["success_seeds"], cfg.eval_episodes)
     if vs:
         print("\npoints vs none on the same training seeds: mean (± se over seeds; ± se of the evaluation alone)")
