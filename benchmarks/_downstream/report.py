@@ -135,12 +135,12 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     total = len(cfg.tasks) * len(cfg.methods) * n
     print(f"cells done: {total - len(data['missing'])}/{total}")
     cell_s = [
-        c["train_seconds"] + c["eval_seconds"]
+        c["train_seconds"] + c.get("selection_seconds", 0) + c["eval_seconds"]
         for c in data["cells"]
         if "train_seconds" in c and not c.get("training_reused")
     ]
     if cell_s:
-        print(f"cell time (train + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
+        print(f"cell time (train + validation + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
               f"max {max(cell_s) / 60:.1f} min")  # fmt: skip
     chosen = {(c["task"], c["method"], c["seed"]): c["selection"]["step"] for c in data["cells"] if "selection" in c}
     if chosen:
