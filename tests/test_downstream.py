@@ -201,6 +201,15 @@ def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
     assert f"checkpoints/{chosen}/pretrained_model --task" in (cell / "eval.log").read_text()
     kept = {d.name for d in (cell / "train" / "checkpoints").iterdir()}
     assert kept == {"last", chosen, "000004"}
+    # the run's last checkpoint is measured on the same test episodes too (what the choice bought)
+    last = sel["last"]
+    assert last["step"] == 4 and last["n_episodes"] == res["n_episodes"] and 0 <= last["success_rate"] <= 1
+    if sel["step"] == 4:
+        assert last["success_rate"] == res["success_rate"] and not (cell / "eval_last.log").exists()
+    else:
+        assert "checkpoints/000004/pretrained_model --task" in (cell / "eval_last.log").read_text()
+    summary = json.loads((tmp_path / "d.json").read_text())
+    assert summary["success_last"] == {"coordinated_lift_ball": {"none": {"0": last["success_rate"]}}}
     # a re-evaluation of the cell (other test episodes) makes the same choice without validating again
     before = (cell / "validation.json").read_bytes()
     cfg = ds.make_config(ds.build_parser().parse_args(args))

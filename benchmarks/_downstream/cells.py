@@ -246,6 +246,16 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     t_sel = time.perf_counter()
     ev = evaluate(cfg, task.task, policy, cdir)
     t2 = time.perf_counter()
+    if selection:
+        # The same run's last checkpoint on the same test episodes: what the choice on validation bought over
+        # the fixed budget, within one training run (20 validation episodes pick among noisy estimates).
+        last = max(checkpoints(train))
+        ev_last = (
+            ev
+            if last == selection["step"]
+            else evaluate(cfg, task.task, checkpoints(train)[last], cdir, name="eval_last")
+        )
+        selection["last"] = {"step": last, **ev_last, "seconds": time.perf_counter() - t2}
     result = {
         "settings": settings,
         **ev,

@@ -25,7 +25,7 @@ def fmt_cell(rates: list[float], expected: int) -> str:
 
 
 def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
-    success, seeds_of, cells, missing = {}, {}, [], []
+    success, seeds_of, cells, missing, success_last = {}, {}, [], [], {}
     for task in cfg.tasks:
         for method in cfg.methods:
             for seed in cfg.seeds:
@@ -34,6 +34,9 @@ def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
                     missing.append({"task": task, "method": method, "seed": seed})
                     continue
                 success.setdefault(task, {}).setdefault(method, []).append(res["success_rate"])
+                if "last" in res.get("selection", {}):  # a checkpoint chosen on validation: the run's last one too
+                    last = success_last.setdefault(task, {}).setdefault(method, {})
+                    last[seed] = res["selection"]["last"]["success_rate"]
                 seeds_of.setdefault(task, {}).setdefault(method, []).append(seed)
                 cells.append(
                     {k: res[k] for k in res if k not in ("settings", "dataset_marker")}
@@ -44,7 +47,14 @@ def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
         for marker in sorted((work / task).glob(f"**/{DONE}")):
             seconds = json.loads(marker.read_text()).get("seconds")
             shared.setdefault(task, {})[str(marker.parent.relative_to(work / task))] = seconds
-    return {"success": success, "success_seeds": seeds_of, "missing": missing, "cells": cells, "shared_steps": shared}
+    return {
+        "success": success,
+        "success_seeds": seeds_of,
+        "success_last": success_last,  # task -> method -> {seed: rate of the run's last checkpoint}
+        "missing": missing,
+        "cells": cells,
+        "shared_steps": shared,
+    }
 
 
 def paired(success: dict, seeds_of: dict, episodes: int, base: str = "none") -> dict:
@@ -135,7 +145,10 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     total = len(cfg.tasks) * len(cfg.methods) * n
     print(f"cells done: {total - len(data['missing'])}/{total}")
     cell_s = [
-        c["train_seconds"] + c.get("selection_seconds", 0) + c["eval_seconds"]
+        c["train_seconds"]
+        + c.get("selection_seconds", 0)
+        + c["eval_seconds"]
+        + c.get("selection", {}).get("last", {}).get("seconds", 0)
         for c in data["cells"]
         if "train_seconds" in c and not c.get("training_reused")
     ]
@@ -143,6 +156,7 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
         print(f"cell time (train + validation + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
               f"max {max(cell_s) / 60:.1f} min")  # fmt: skip
     chosen = {(c["task"], c["method"], c["seed"]): c["selection"]["step"] for c in data["cells"] if "selection" in c}
+    last = {(t, m, s): r for t, per in data["success_last"].items() for m, rs in per.items() for s, r in rs.items()}
     if chosen:
         # which checkpoint validation picked tells whether a method needed the longer budget
         print(f"\ncheckpoint chosen on validation (ACT step per seed {cfg.seeds}; '—' = not done)")
@@ -151,6 +165,17 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
             for task in cfg.tasks
         ]
         print(table(crows, ["task"] + list(cfg.methods)))
+        if data["success_last"]:
+            print("the same runs' last checkpoint on the test episodes (success % per seed; '—' = not measured)")
+            lrows = [
+                [task]
+                + [
+                    " / ".join(f"{100 * last[(task, m, s)]:.0f}" if (task, m, s) in last else "—" for s in cfg.seeds)
+                    for m in cfg.methods
+                ]
+                for task in cfg.tasks
+            ]
+            print(table(lrows, ["task"] + list(cfg.methods)))
     vs = paired(success, data["success_seeds"], cfg.eval_episodes)
     if vs:
         print("\npoints vs none on the same training seeds: mean (± se over seeds; ± se of the evaluation alone)")
