@@ -242,20 +242,17 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
     policy = train / "checkpoints" / "last" / "pretrained_model"
     if cfg.val_episodes:
         step, selection = select_checkpoint(cfg, task.task, train, cdir)
-        policy = checkpoints(train)[step]
+        candidates = checkpoints(train)
+        policy = candidates[step]
     t_sel = time.perf_counter()
     ev = evaluate(cfg, task.task, policy, cdir)
-    t2 = time.perf_counter()
     if selection:
         # The same run's last checkpoint on the same test episodes: what the choice on validation bought over
         # the fixed budget, within one training run (20 validation episodes pick among noisy estimates).
-        last = max(checkpoints(train))
-        ev_last = (
-            ev
-            if last == selection["step"]
-            else evaluate(cfg, task.task, checkpoints(train)[last], cdir, name="eval_last")
-        )
-        selection["last"] = {"step": last, **ev_last, "seconds": time.perf_counter() - t2}
+        last = max(candidates)
+        ev_last = ev if last == step else evaluate(cfg, task.task, candidates[last], cdir, name="eval_last")
+        selection["last"] = {"step": last, **ev_last}
+    t2 = time.perf_counter()  # eval_seconds: every evaluation on the test episodes
     result = {
         "settings": settings,
         **ev,

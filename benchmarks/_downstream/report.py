@@ -145,10 +145,7 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     total = len(cfg.tasks) * len(cfg.methods) * n
     print(f"cells done: {total - len(data['missing'])}/{total}")
     cell_s = [
-        c["train_seconds"]
-        + c.get("selection_seconds", 0)
-        + c["eval_seconds"]
-        + c.get("selection", {}).get("last", {}).get("seconds", 0)
+        c["train_seconds"] + c.get("selection_seconds", 0) + c["eval_seconds"]
         for c in data["cells"]
         if "train_seconds" in c and not c.get("training_reused")
     ]
@@ -156,26 +153,23 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
         print(f"cell time (train + validation + eval, this machine): median {statistics.median(cell_s) / 60:.1f} min, "
               f"max {max(cell_s) / 60:.1f} min")  # fmt: skip
     chosen = {(c["task"], c["method"], c["seed"]): c["selection"]["step"] for c in data["cells"] if "selection" in c}
-    last = {(t, m, s): r for t, per in data["success_last"].items() for m, rs in per.items() for s, r in rs.items()}
-    if chosen:
+    last = {
+        (c["task"], c["method"], c["seed"]): f"{100 * c['selection']['last']['success_rate']:.0f}"
+        for c in data["cells"]
+        if "last" in c.get("selection", {})
+    }
+    for values, title in (
         # which checkpoint validation picked tells whether a method needed the longer budget
-        print(f"\ncheckpoint chosen on validation (ACT step per seed {cfg.seeds}; '—' = not done)")
-        crows = [
-            [task] + [" / ".join(str(chosen.get((task, m, s), "—")) for s in cfg.seeds) for m in cfg.methods]
-            for task in cfg.tasks
-        ]
-        print(table(crows, ["task"] + list(cfg.methods)))
-        if data["success_last"]:
-            print("the same runs' last checkpoint on the test episodes (success % per seed; '—' = not measured)")
-            lrows = [
-                [task]
-                + [
-                    " / ".join(f"{100 * last[(task, m, s)]:.0f}" if (task, m, s) in last else "—" for s in cfg.seeds)
-                    for m in cfg.methods
-                ]
-                for task in cfg.tasks
+        (chosen, f"checkpoint chosen on validation (ACT step per seed {cfg.seeds}; '—' = not done)"),
+        (last, "the same runs' last checkpoint on the test episodes (success % per seed; '—' = not measured)"),
+    ):
+        if values:
+            print(f"\n{title}")
+            per_seed = [
+                [t] + [" / ".join(str(values.get((t, m, s), "—")) for s in cfg.seeds) for m in cfg.methods]
+                for t in cfg.tasks
             ]
-            print(table(lrows, ["task"] + list(cfg.methods)))
+            print(table(per_seed, ["task"] + list(cfg.methods)))
     vs = paired(success, data["success_seeds"], cfg.eval_episodes)
     if vs:
         print("\npoints vs none on the same training seeds: mean (± se over seeds; ± se of the evaluation alone)")
