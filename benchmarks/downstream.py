@@ -258,7 +258,10 @@ def main(argv: list[str] | None = None) -> int:
         rows = []
         for t, m, s in order(cfg):
             steps = tasks[t].shared_steps(m)
-            state = "done" if finished(work, cfg, t, m, s, ledger) else "todo"
+            res = finished(work, cfg, t, m, s, ledger)
+            state = "todo" if res is None else "done"
+            if res is not None and "derived_from" in res:  # measured by a cell of a config that selects checkpoints
+                state += f" ({res['derived_from'].split('/')[0]}'s last checkpoint)"
             shared = ", ".join(f"{x}{'' if tasks[t].cached(x) else ' (build)'}" for x in steps)
             rows.append([t, m, s, state, shared])
         print(table(rows, ["task", "method", "seed", "cell", "shared steps (cached unless 'build')"]))

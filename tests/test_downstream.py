@@ -293,6 +293,76 @@ def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
     }
 
 
+def test_a_validation_runs_last_checkpoint_counts_for_the_fixed_budget_config(tmp_path, capsys):
+    """A cpu64val cell (checkpoint chosen on validation) also measured its run's step 3000 on the test episodes:
+    that is a cell of cpu64+steps=3000 (the same training run), counted there, with its source named; a cell of
+    other settings, another last step or another dataset is not."""
+    ds = _load()
+    configs = _part("configs")
+    cells = _part("cells")
+    root, work, task = tmp_path / "downstream_cells", tmp_path / "work", "coordinated_lift_ball"
+    val = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
+    fixed_args = ["--config", "cpu64", "--steps", "3000", "--ledger", str(root / "cpu64+steps=3000")]
+    fixed = ds.make_config(ds.build_parser().parse_args(fixed_args))
+    params = {"source": {"model": "/elsewhere/outputs/downstream/cpu64val/coordinated_lift_ball/models/dcoda"}}
+
+    def ledger_cell(config, cfg, method, seed, rate, last=None, settings=None):
+        f = cells.ledger_file(root / config, task, method, seed)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        res = {"settings": settings or configs.cell_settings(cfg, task, method, seed), "success_rate": rate}
+        res |= {"n_episodes": 50, "n_success": round(50 * rate), "dataset": f"{task}/policy_view/{method}"}
+        res |= {
+            "dataset_marker": {"params": params},
+            "final_train_loss": 0.25,
+            "train_seconds": 1400.0,
+            "eval_seconds": 150.0,
+        }
+        if last is not None:
+            res["selection"] = {"step": 1000, "val_success": {"1000": 0.6, "3000": 0.5}, "last": last}
+        f.write_text(json.dumps(res))
+
+    ledger_cell("cpu64+steps=3000", fixed, "dcoda", 0, 0.46)  # the config's own cell
+    ledger_cell(
+        "cpu64val", val, "dcoda", 0, 0.26, last={"step": 3000, "success_rate": 0.9, "n_episodes": 50, "n_success": 45}
+    )
+    ledger_cell("cpu64val", val, "dcoda", 3, 0.30, last={"step": 3000, "success_rate": 0.42, "n_episodes": 50,
+                                                         "n_success": 21})  # fmt: skip
+    ledger_cell("cpu64val", val, "dcoda", 4, 0.30, last={"step": 2500, "success_rate": 0.5, "n_success": 25,
+                                                         "n_episodes": 50})  # fmt: skip
+    other = configs.cell_settings(val, task, "dcoda", 5) | {"eval_seed": 7}
+    ledger_cell("cpu64val", val, "dcoda", 5, 0.3, last={"step": 3000, "success_rate": 0.5, "n_success": 25,
+                                                        "n_episodes": 50}, settings=other)  # fmt: skip
+    ledger_cell("cpu64val", val, "none", 3, 0.2)  # measured before the last checkpoint was: nothing to count
+
+    res = cells.finished(work, fixed, task, "dcoda", 3, root / "cpu64+steps=3000")
+    assert res["success_rate"] == 0.42 and res["n_success"] == 21 and res["settings"]["steps"] == 3000
+    assert res["derived_from"] == f"cpu64val/{task}/dcoda_seed3.json" and "train_seconds" not in res
+    assert "selection" not in res["settings"] and res["final_train_loss"] == 0.25
+    assert cells.finished(work, val, task, "dcoda", 3, root / "cpu64val")["success_rate"] == 0.30
+    # the work dir's dataset: the same parameters in another work dir count, other parameters do not
+    marker = work / task / "policy_view" / "dcoda" / ".bench_done.json"
+    marker.parent.mkdir(parents=True)
+    here = {"source": {"model": f"{work}/{task}/models/dcoda"}}
+    marker.write_text(json.dumps({"params": here}))
+    assert cells.finished(work, fixed, task, "dcoda", 3, root / "cpu64+steps=3000") is not None
+    marker.write_text(json.dumps({"params": {"source": {"model": f"{work}/{task}/models/other"}}}))
+    assert cells.finished(work, fixed, task, "dcoda", 3, root / "cpu64+steps=3000") is None
+    marker.write_text(json.dumps({"params": here}))
+
+    results = tmp_path / "d.json"
+    common = ["--work-dir", str(work), "--results", str(results), "--plot", ""]
+    assert ds.main([*fixed_args, *common, "--report-only"]) == 0
+    data = json.loads(results.read_text())
+    # its own seed 0 (not the validation run's), the derived seed 3; not 4 (last step 2500), 5 (other eval), none 3
+    assert data["success"] == {task: {"dcoda": [0.46, 0.42]}} and data["success_seeds"][task]["dcoda"] == [0, 3]
+    assert data["seeds"] == [0, 1, 2, 3]
+    out = capsys.readouterr().out
+    assert "of which 1 measured as the last checkpoint of cpu64val's runs" in out
+    assert ds.main([*fixed_args, *common, "--dry-run", "--tasks", task, "--methods", "dcoda", "--seeds", "3,4"]) == 0
+    rows = [r.split() for r in capsys.readouterr().out.splitlines() if r.startswith(task)]
+    assert [r[3] for r in rows] == ["done", "todo"] and "cpu64val's last checkpoint" in " ".join(rows[0])
+
+
 def test_training_summary_reads_the_last_logged_step(tmp_path):
     """The loss / epoch parsed from a lerobot-train log (lines as lerobot 0.6.1 prints them)."""
     cells = _part("cells")

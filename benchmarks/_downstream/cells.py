@@ -47,15 +47,69 @@ def ledger_file(ledger: Path, task: str, method: str, seed: int) -> Path:
     return ledger / task / f"{method}_seed{seed}.json"
 
 
-def _valid(res: dict, cfg: BenchConfig, work: Path, task: str, method: str, seed: int) -> bool:
-    if res.get("settings") != cell_settings(cfg, task, method, seed):
-        return False
-    # Trained on a dataset that has since been rebuilt with other parameters (other demos, another model)?
-    # Only the parameters count: a rebuild with the same ones (a fresh checkout) gives the same dataset.
-    # ``dataset`` is relative to the work dir (older results hold an absolute path: it resolves the same).
+def _relative_paths(params: dict | None, task: str) -> str:
+    """``params`` as JSON with every path cut to its part from ``<task>/`` on: relative to its work dir.
+
+    A dataset's parameters name the fine-tuned model by absolute path; the same build in another checkout or in
+    another config's work dir (``cpu64val`` against ``cpu64+steps=3000``) is the same dataset.
+    """
+    return re.sub(rf'"[^"]*/({re.escape(task)}/[^"]*)"', r'"\1"', json.dumps(params, sort_keys=True))
+
+
+def _same_data(res: dict, work: Path, task: str) -> bool:
+    """Whether ``res`` was trained on the dataset the work dir holds now (not one rebuilt since with other
+    demos or another model). Only the parameters count: a rebuild with the same ones (a fresh checkout) gives
+    the same dataset. ``dataset`` is relative to the work dir (older results hold an absolute path: it resolves
+    the same).
+    """
     current = done_marker(work / res["dataset"]) if res.get("dataset") else None
     stored = res.get("dataset_marker")
-    return current is None or stored is None or stored.get("params") == current.get("params")
+    if current is None or stored is None:
+        return True
+    return _relative_paths(stored.get("params"), task) == _relative_paths(current.get("params"), task)
+
+
+def _valid(res: dict, cfg: BenchConfig, work: Path, task: str, method: str, seed: int) -> bool:
+    return res.get("settings") == cell_settings(cfg, task, method, seed) and _same_data(res, work, task)
+
+
+# what a cell's result says about its training run (not its evaluation): shared by a run measured twice
+RUN_FIELDS = ("final_train_loss", "epochs", "finished_at", "dataset", "dataset_marker")
+
+
+def from_selection_run(
+    cfg: BenchConfig, task: str, method: str, seed: int, ledger: Path, work: Path | None = None
+) -> dict | None:
+    """A fixed-budget cell measured by another config's cell that chose its checkpoint on validation episodes.
+
+    Why: such a cell (``cpu64val``) is the same training run as the fixed-budget cell whose settings it has
+    but for ``selection`` (``cpu64+steps=3000``): saving and evaluating checkpoints on the way does not change
+    the weights (the step-3000 weights of both configs' seed-0 runs are identical, tensor for tensor), and it
+    evaluates its last checkpoint on the same test episodes too (``selection.last``). So each of its seeds is
+    also a seed of the fixed-budget comparison, with no second training run. The result names its source
+    (``derived_from``) and carries no timings (the time was spent by the other config's cell). ``work``: also
+    check that it was trained on the dataset this config's work dir holds (as ``finished`` does).
+    """
+    if cfg.val_episodes:
+        return None
+    want = cell_settings(cfg, task, method, seed)
+    for f in sorted(ledger.parent.glob(f"*/{task}/{method}_seed{seed}.json")):
+        if f.parent.parent.resolve() == ledger.resolve():
+            continue
+        res = json.loads(f.read_text())
+        last = (res.get("selection") or {}).get("last")
+        settings = {k: v for k, v in (res.get("settings") or {}).items() if k != "selection"}
+        if last is None or last.get("step") != cfg.steps or settings != want:
+            continue
+        derived = {
+            "settings": want,
+            **{k: last[k] for k in ("success_rate", "n_episodes", "n_success")},
+            **{k: res[k] for k in RUN_FIELDS if k in res},
+            "derived_from": str(f.relative_to(ledger.parent)),
+        }
+        if work is None or _same_data(derived, work, task):
+            return derived
+    return None
 
 
 def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int, ledger: Path) -> dict | None:
@@ -63,12 +117,13 @@ def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int, le
 
     The work dir (checkpoints, datasets) is a cache that a fresh checkout does not have; the ledger
     (``benchmarks/results/downstream_cells/<config>/``, one small JSON per cell, written by ``run_cell`` and
-    committed) is what lets a comparison that takes many sittings accumulate across machines.
+    committed) is what lets a comparison that takes many sittings accumulate across machines. Last: the same
+    run measured by a config that chose its checkpoint on validation (``from_selection_run``).
     """
     for f in (cell_dir(work, task, method, seed) / "result.json", ledger_file(ledger, task, method, seed)):
         if f.is_file() and _valid(res := json.loads(f.read_text()), cfg, work, task, method, seed):
             return res
-    return None
+    return from_selection_run(cfg, task, method, seed, ledger, work)
 
 
 def trained_step(train: Path) -> int | None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from _common import table, write_result
 
-from .cells import finished
+from .cells import finished, from_selection_run
 from .configs import CHUNK, METHODS, PAPER, BenchConfig
 from .runner import DONE
 
@@ -115,13 +115,17 @@ def widened(cfg: BenchConfig, ledger: Path) -> BenchConfig:
 
     A run of a few cells (one method, one seed) ends by writing the summary; reporting only its own
     selection would replace the committed table with a one-cell one. Cells measured under other settings
-    still do not count (``finished`` checks them): they show as missing.
+    still do not count (``finished`` checks them): they show as missing. The cells of configs that chose a
+    checkpoint on validation and measured this config's run on the way (``from_selection_run``) count too.
     """
     tasks, methods, seeds = list(cfg.tasks), list(cfg.methods), list(cfg.seeds)
-    for f in sorted(ledger.glob("*/*_seed*.json")):
+    for f in sorted(ledger.parent.glob("*/*/*_seed*.json")):
         method, _, seed = f.stem.rpartition("_seed")
         if method in METHODS and seed.isdigit():
             task = f.parent.name
+            own = f.parent.parent.resolve() == ledger.resolve()
+            if not own and from_selection_run(cfg, task, method, int(seed), ledger) is None:
+                continue
             tasks += [task] if task not in tasks else []
             methods += [method] if method not in methods else []
             seeds += [int(seed)] if int(seed) not in seeds else []
@@ -144,6 +148,11 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     print(table(rows, ["task"] + list(cfg.methods)))
     total = len(cfg.tasks) * len(cfg.methods) * n
     print(f"cells done: {total - len(data['missing'])}/{total}")
+    derived = sorted({c["derived_from"].split("/")[0] for c in data["cells"] if "derived_from" in c})
+    if derived:
+        n_derived = sum("derived_from" in c for c in data["cells"])
+        print(f"of which {n_derived} measured as the last checkpoint of {', '.join(derived)}'s runs "
+              "(the same training run: that config also chose a checkpoint on validation)")  # fmt: skip
     cell_s = [
         c["train_seconds"] + c.get("selection_seconds", 0) + c["eval_seconds"]
         for c in data["cells"]
