@@ -79,13 +79,15 @@ def ensure_dataset(cache: Path, episodes: int) -> Path:
     return root
 
 
-def augment_in_child(src: Path, out: Path, synthesizer: str, log: Path, precision: str = "auto") -> dict:
+def augment_in_child(
+    src: Path, out: Path, synthesizer: str, log: Path, precision: str = "auto", steps: int | None = None
+) -> dict:
     """Run ``lerobot-dcoda augment`` in a child process; its wall seconds and its own peak RSS (MB)."""
     shutil.rmtree(out, ignore_errors=True)
     shutil.rmtree(out.parent / f".{out.name}.dcoda-partial", ignore_errors=True)
     cmd = [sys.executable, "-m", "lerobot_dcoda.cli.main", "augment", "--repo-id", REPO_ID, "--root", str(src)]
     cmd += ["--output-repo-id", f"{REPO_ID}_dcoda", "--output-root", str(out), "--synthesizer", synthesizer]
-    cmd += ["--precision", precision]
+    cmd += ["--precision", precision] + (["--num-inference-steps", str(steps)] if steps else [])
     t0 = time.perf_counter()
     with log.open("w") as fh:
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
@@ -100,12 +102,23 @@ def augment_in_child(src: Path, out: Path, synthesizer: str, log: Path, precisio
     return {"seconds": seconds, "peak_rss_mb": usage.ru_maxrss / 1024.0, "summary": summary}  # ru_maxrss is KiB
 
 
+def _model_steps(synthesizer: str) -> int | None:
+    """The bundled model's default DDIM steps (its model_index.json), None for a training-free synthesizer."""
+    from lerobot_dcoda.models.pipeline import BUNDLED_DIR
+
+    index = BUNDLED_DIR / synthesizer / "model_index.json"
+    return json.loads(index.read_text()).get("num_inference_steps") if index.is_file() else None
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", default="10,50", help="comma-separated dataset sizes, e.g. 10,50")
     p.add_argument("--synthesizer", default="dcoda", help="default: dcoda with the bundled model")
     p.add_argument("--cache", default="/tmp/dcoda_bench_augment", help="where recorded datasets are kept for reuse")
     p.add_argument("--precision", default="auto", help="augment --precision (learned synthesizers): auto, float32 ...")
+    p.add_argument(
+        "--num-inference-steps", type=int, default=None, help="augment --num-inference-steps (default: the model's)"
+    )
     p.add_argument("--results", default=None, help="JSON path (default benchmarks/results/augment_throughput.json)")
     args = p.parse_args()
     sizes = sorted({int(x) for x in args.episodes.split(",") if x.strip()})
@@ -122,7 +135,8 @@ def main() -> None:
         record_s = time.perf_counter() - t0
         frames = int(LeRobotDatasetMetadata(REPO_ID, root=src).total_frames)
         print(f"[{n} episodes] dataset {src} ({frames} frames, ready in {record_s:.0f} s); augmenting...", flush=True)
-        res = augment_in_child(src, cache / f"out_{n}", args.synthesizer, cache / f"augment_{n}.log", args.precision)
+        log = cache / f"augment_{n}.log"
+        res = augment_in_child(src, cache / f"out_{n}", args.synthesizer, log, args.precision, args.num_inference_steps)
         run = {
             "episodes": n,
             "source_frames": frames,
@@ -166,6 +180,8 @@ def main() -> None:
             "task": TASK,
             "synthesizer": args.synthesizer,
             "precision": args.precision,
+            # DDIM steps per twin: the learned model's own default unless told (what the figure was sampled with)
+            "num_inference_steps": args.num_inference_steps or _model_steps(args.synthesizer),
             "model_note": MODEL_NOTES.get(args.synthesizer, args.synthesizer),
             "episodes": largest["episodes"],
             "frames_per_s": largest["frames_per_s"],
