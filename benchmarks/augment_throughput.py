@@ -103,11 +103,12 @@ def augment_in_child(
 
 
 def _model_steps(synthesizer: str) -> int | None:
-    """The bundled model's default DDIM steps (its model_index.json), None for a training-free synthesizer."""
-    from lerobot_dcoda.models.pipeline import BUNDLED_DIR
+    """The bundled model's default DDIM steps (its ``ModelInfo``), None for a training-free synthesizer."""
+    from lerobot_dcoda.models.pipeline import VARIANTS, ModelInfo, resolve_model_path
 
-    index = BUNDLED_DIR / synthesizer / "model_index.json"
-    return json.loads(index.read_text()).get("num_inference_steps") if index.is_file() else None
+    if synthesizer not in VARIANTS:
+        return None
+    return ModelInfo.read(resolve_model_path(f"bundled:{synthesizer}")).num_inference_steps
 
 
 def main() -> None:

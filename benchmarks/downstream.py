@@ -71,7 +71,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, table  # noqa: E402
-from _downstream.cells import finished, run_cell  # noqa: E402
+from _downstream.cells import derived_source, finished, run_cell  # noqa: E402
 from _downstream.configs import CONFIGS, ISSUE_METHODS, METHODS, REPO, BenchConfig  # noqa: E402
 from _downstream.datasets import Task  # noqa: E402
 from _downstream.report import report, widened  # noqa: E402
@@ -260,8 +260,8 @@ def main(argv: list[str] | None = None) -> int:
             steps = tasks[t].shared_steps(m)
             res = finished(work, cfg, t, m, s, ledger)
             state = "todo" if res is None else "done"
-            if res is not None and "derived_from" in res:  # measured by a cell of a config that selects checkpoints
-                state += f" ({res['derived_from'].split('/')[0]}'s last checkpoint)"
+            if res is not None and (source := derived_source(res)):  # a config that selects checkpoints measured it
+                state += f" ({source}'s last checkpoint)"
             shared = ", ".join(f"{x}{'' if tasks[t].cached(x) else ' (build)'}" for x in steps)
             rows.append([t, m, s, state, shared])
         print(table(rows, ["task", "method", "seed", "cell", "shared steps (cached unless 'build')"]))

@@ -112,6 +112,11 @@ def from_selection_run(
     return None
 
 
+def derived_source(res: dict) -> str | None:
+    """The config whose cell measured ``res`` (``from_selection_run``), None for a cell measured as itself."""
+    return res["derived_from"].split("/")[0] if "derived_from" in res else None
+
+
 def finished(work: Path, cfg: BenchConfig, task: str, method: str, seed: int, ledger: Path) -> dict | None:
     """A finished cell's result: from the work dir, else from the committed ledger.
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from _common import table, write_result
 
-from .cells import finished, from_selection_run
+from .cells import derived_source, finished, from_selection_run
 from .configs import CHUNK, METHODS, PAPER, BenchConfig
 from .runner import DONE
 
@@ -148,9 +148,9 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     print(table(rows, ["task"] + list(cfg.methods)))
     total = len(cfg.tasks) * len(cfg.methods) * n
     print(f"cells done: {total - len(data['missing'])}/{total}")
-    derived = sorted({c["derived_from"].split("/")[0] for c in data["cells"] if "derived_from" in c})
-    if derived:
-        n_derived = sum("derived_from" in c for c in data["cells"])
+    sources = [s for c in data["cells"] if (s := derived_source(c))]
+    if sources:
+        derived, n_derived = sorted(set(sources)), len(sources)
         print(f"of which {n_derived} measured as the last checkpoint of {', '.join(derived)}'s runs "
               "(the same training run: that config also chose a checkpoint on validation)")  # fmt: skip
     cell_s = [
