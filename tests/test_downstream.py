@@ -3,6 +3,11 @@
 The tiny run is the whole pipeline at toy size (2 demos at 64 px, 5 ACT steps, 1 evaluation episode) so that
 the plumbing between record, augment, lerobot-train and lerobot-eval is exercised for real; the numbers it
 produces mean nothing. The report test fakes finished cells to check what a partially done comparison shows.
+
+The three tests that run the harness for real (record, augment, lerobot-train, lerobot-eval as subprocesses) take
+~15 minutes on a slow 2-core host, as long as the rest of the suite together: they are marked ``slow``, left out
+of ``scripts/test.sh``'s default run and run by ``.ci/run`` (``bash scripts/test.sh -m slow``). The plain
+lerobot-train → lerobot-eval path stays in the default run (tests/test_lerobot_integration.py).
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ TINY = [
 ]  # fmt: skip
 
 
+@pytest.mark.slow  # the benchmark harness end to end (lerobot-train / -eval subprocesses): .ci/run
 def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     ds = _load()
     configs = _part("configs")
@@ -131,6 +137,7 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert "done before, reusing its result" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # the benchmark harness end to end (lerobot-train / -eval subprocesses): .ci/run
 def test_small_policy_view_and_duplicate_control(tmp_path):
     """A policy smaller than the recordings trains on area-downscaled PNG frames and is evaluated on a large
     render downscaled the same way; ``duplicate`` is the demos twice over, frame for frame."""
@@ -173,6 +180,7 @@ def test_small_policy_view_and_duplicate_control(tmp_path):
         assert "--wrist-render-size 64" in log
 
 
+@pytest.mark.slow  # the benchmark harness end to end (lerobot-train / -eval subprocesses): .ci/run
 def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
     """The paper's protocol (``--val-episodes``): every checkpoint is evaluated on validation seeds, the best is
     evaluated on the test seeds and kept; the choice survives a re-evaluation of the cell."""
