@@ -51,7 +51,7 @@ TINY = [
 ]  # fmt: skip
 
 
-@pytest.mark.slow  # the benchmark harness end to end (lerobot-train / -eval subprocesses): .ci/run
+@pytest.mark.slow
 def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     ds = _load()
     configs = _part("configs")
@@ -137,7 +137,7 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     assert "done before, reusing its result" in capsys.readouterr().out
 
 
-@pytest.mark.slow  # the benchmark harness end to end (lerobot-train / -eval subprocesses): .ci/run
+@pytest.mark.slow
 def test_small_policy_view_and_duplicate_control(tmp_path):
     """A policy smaller than the recordings trains on area-downscaled PNG frames and is evaluated on a large
     render downscaled the same way; ``duplicate`` is the demos twice over, frame for frame."""
@@ -180,7 +180,7 @@ def test_small_policy_view_and_duplicate_control(tmp_path):
         assert "--wrist-render-size 64" in log
 
 
-@pytest.mark.slow  # the benchmark harness end to end (lerobot-train / -eval subprocesses): .ci/run
+@pytest.mark.slow
 def test_the_checkpoint_is_chosen_on_validation_episodes(tmp_path):
     """The paper's protocol (``--val-episodes``): every checkpoint is evaluated on validation seeds, the best is
     evaluated on the test seeds and kept; the choice survives a re-evaluation of the cell."""
