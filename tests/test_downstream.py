@@ -93,6 +93,9 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     # a fresh checkout has no work dir but the committed ledger beside the results: nothing runs again
     ledger = tmp_path / "downstream_cells" / "cpu" / "coordinated_lift_ball"
     assert sorted(f.name for f in ledger.glob("*.json")) == ["identity_seed0.json", "none_seed0.json"]
+    # each cell names the host it ran on (a comparison's cells are run over many sittings and hosts)
+    host = json.loads((ledger / "none_seed0.json").read_text())["machine"]
+    assert host["cpu"] and host["cpu_count"] >= 1 and "torch" in host["versions"]
     shutil.rmtree(work / "coordinated_lift_ball" / "cells")
     assert ds.main(args) == 0
     assert capsys.readouterr().out.count("done before, reusing its result") == 2
@@ -322,6 +325,7 @@ def test_a_validation_runs_last_checkpoint_counts_for_the_fixed_budget_config(tm
         res |= {
             "dataset_marker": {"params": params},
             "final_train_loss": 0.25,
+            "machine": {"cpu": "AMD EPYC", "cpu_count": 2},
             "train_seconds": 1400.0,
             "eval_seconds": 150.0,
         }
@@ -346,6 +350,7 @@ def test_a_validation_runs_last_checkpoint_counts_for_the_fixed_budget_config(tm
     assert res["success_rate"] == 0.42 and res["n_success"] == 21 and res["settings"]["steps"] == 3000
     assert res["derived_from"] == f"cpu64val/{task}/dcoda_seed3.json" and "train_seconds" not in res
     assert "selection" not in res["settings"] and res["final_train_loss"] == 0.25
+    assert res["machine"]["cpu"] == "AMD EPYC"  # the host that trained the run, not the one reporting it
     assert cells.finished(work, val, task, "dcoda", 3, root / "cpu64val")["success_rate"] == 0.30
     # the work dir's dataset: the same parameters in another work dir count, other parameters do not
     marker = work / task / "policy_view" / "dcoda" / ".bench_done.json"

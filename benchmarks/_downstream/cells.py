@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from _common import machine_info
+
 from lerobot_dcoda.dataset.writer import write_json
 
 from .configs import CHUNK, POLICY_TEMPLATE, BenchConfig, cell_settings, training_settings
@@ -74,7 +76,7 @@ def _valid(res: dict, cfg: BenchConfig, work: Path, task: str, method: str, seed
 
 
 # what a cell's result says about its training run (not its evaluation): shared by a run measured twice
-RUN_FIELDS = ("final_train_loss", "epochs", "finished_at", "dataset", "dataset_marker")
+RUN_FIELDS = ("final_train_loss", "epochs", "finished_at", "dataset", "dataset_marker", "machine")
 
 
 def from_selection_run(
@@ -324,6 +326,9 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
         "dataset": str(dataset.relative_to(work)) if dataset.is_relative_to(work) else str(dataset),
         "dataset_marker": done_marker(dataset),
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        # the host, per cell: cells of one comparison are run over many sittings, and a rerun of a cell's exact
+        # settings on another day gave another policy (lift ball none seed 1 at 3000 steps: 12% and 26%)
+        "machine": machine_info(),
     }
     write_json(cdir / "result.json", result)
     write_json(ledger_file(ledger, task.task, method, seed), result)
