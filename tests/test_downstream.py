@@ -119,11 +119,13 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
         assert configs.training_settings({**settings, **change}) == configs.training_settings(settings), change
     assert configs.training_settings({**settings, "steps": 7}) != configs.training_settings(settings)
     log_before = (cell / "train.log").read_bytes()
+    finished_before = (cell / "result.json").read_text()
     more[more.index("--eval-episodes") + 1] = "2"
     te = more + ["--eval-policy", json.dumps({"n_action_steps": 1, "temporal_ensemble_coeff": 0.01})]
     assert ds.main(te) == 0
     res = json.loads((cell / "result.json").read_text())
     assert res["n_episodes"] == 2 and res["training_reused"]
+    assert res["machine"] == json.loads(finished_before)["machine"] and res["eval_machine"]["cpu"]
     assert res["settings"]["eval_policy"]["temporal_ensemble_coeff"] == 0.01
     assert (cell / "train.log").read_bytes() == log_before
     log = (cell / "eval.log").read_text()

@@ -277,6 +277,16 @@ def _trained_data(cdir: Path) -> dict | None:
     return None
 
 
+def _hosts(earlier: Path, evaluated_only: bool) -> dict:
+    """``machine``: the training run's host (an evaluation-only rerun keeps the earlier result's, and names
+    its own host ``eval_machine``)."""
+    host = machine_info()
+    if not evaluated_only:
+        return {"machine": host}
+    before = json.loads(earlier.read_text()) if earlier.is_file() else {}
+    return {**({"machine": before["machine"]} if "machine" in before else {}), "eval_machine": host}
+
+
 def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, ledger: Path) -> dict:
     cdir = cell_dir(work, task.task, method, seed)
     settings = cell_settings(cfg, task.task, method, seed)
@@ -326,9 +336,9 @@ def run_cell(cfg: BenchConfig, work: Path, task: Task, method: str, seed: int, l
         "dataset": str(dataset.relative_to(work)) if dataset.is_relative_to(work) else str(dataset),
         "dataset_marker": done_marker(dataset),
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        # the host, per cell: cells of one comparison are run over many sittings, and a rerun of a cell's exact
-        # settings on another day gave another policy (lift ball none seed 1 at 3000 steps: 12% and 26%)
-        "machine": machine_info(),
+        # the host that trained the run: cells of one comparison are run over many sittings, and a rerun of a
+        # cell's exact settings on another day gave another policy (lift ball none seed 1 at 3000 steps: 12%, 26%)
+        **_hosts(cdir / "result.json", done_before),
     }
     write_json(cdir / "result.json", result)
     write_json(ledger_file(ledger, task.task, method, seed), result)
