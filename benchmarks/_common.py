@@ -26,15 +26,30 @@ def machine_info() -> dict:
     except (OSError, subprocess.CalledProcessError):
         commit = None
     cpu = platform.processor() or platform.machine()
+    # A virtual machine names its CPU vaguely ("AMD EPYC"); family / model / stepping and the vector ISA
+    # torch dispatches to tell two hosts apart, and a training run's floating point differs between them
+    # (docs/downstream.md: the same settings on another day gave another policy).
+    cpu_id: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
+            key, _, value = (part.strip() for part in line.partition(":"))
+            if key == "model name":
+                cpu = value
+            elif key in ("cpu family", "model", "stepping", "microcode") and key not in cpu_id:
+                cpu_id[key] = value
+            elif not key:  # the first processor's block is enough
                 break
     except OSError:
         pass
+    try:
+        import torch
+
+        cpu_id["torch_capability"] = torch.backends.cpu.get_cpu_capability()
+    except ImportError:
+        pass
     return {
         "cpu": cpu,
+        "cpu_id": cpu_id,
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "platform": platform.platform(),

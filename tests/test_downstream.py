@@ -96,6 +96,7 @@ def test_tiny_end_to_end_and_reuse(tmp_path, capsys):
     # each cell names the host it ran on (a comparison's cells are run over many sittings and hosts)
     host = json.loads((ledger / "none_seed0.json").read_text())["machine"]
     assert host["cpu"] and host["cpu_count"] >= 1 and "torch" in host["versions"]
+    assert host["cpu_id"]["torch_capability"]  # the vector ISA the run's floating point came from
     shutil.rmtree(work / "coordinated_lift_ball" / "cells")
     assert ds.main(args) == 0
     assert capsys.readouterr().out.count("done before, reusing its result") == 2

@@ -260,7 +260,7 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path,
     src = LeRobotDataset(ds.repo_id, root=ds.root)
     assert aug.meta.total_episodes == src.meta.total_episodes
     assert aug.meta.total_frames == src.meta.total_frames
-    # a model trained for another robot is refused before any work
+    # a --model that is no model is refused before any work (nothing written)
     rc = main(
         ["augment", "--repo-id", ds.repo_id, "--root", ds.root, "--output-root", str(tmp_path / "aug2"),
          "--synthesizer", "dcoda", "--model", str(tmp_path / "nowhere")]
