@@ -12,6 +12,28 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
+def _git(*args: str) -> str | None:
+    try:
+        return subprocess.run(
+            ["git", *args], capture_output=True, text=True, cwd=Path(__file__).parent, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+# The code a result comes from is the code the process loaded, not HEAD when it writes: a downstream
+# runner lives for hours and the checkout is committed to meanwhile. Changed tracked code (results and docs
+# aside) at start makes the commit alone an incomplete account, so that is recorded too.
+def _code_changed() -> bool | None:
+    pathspec = (":/", ":(top,exclude)benchmarks/results", ":(top,exclude)docs")
+    out = _git("status", "--porcelain", "--untracked-files=no", "--", *pathspec)
+    return None if out is None else bool(out)
+
+
+_START_COMMIT = _git("rev-parse", "HEAD")
+_START_CODE_CHANGED = _code_changed()
+
+
 def machine_info() -> dict:
     def version(pkg: str) -> str | None:
         try:
@@ -19,12 +41,7 @@ def machine_info() -> dict:
         except metadata.PackageNotFoundError:
             return None
 
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = None
+    head = _git("rev-parse", "HEAD")
     cpu = platform.processor() or platform.machine()
     # A virtual machine names its CPU vaguely ("AMD EPYC"); family / model / stepping and the vector ISA
     # torch dispatches to tell two hosts apart, and a training run's floating point differs between them
@@ -57,7 +74,10 @@ def machine_info() -> dict:
         "lp_num_threads": os.environ.get("LP_NUM_THREADS"),
         # the machine is shared: the load when the result was written says how noisy the timings are
         "load_average": list(os.getloadavg()),
-        "commit": commit,
+        "commit": _START_COMMIT,
+        "uncommitted_code_changes": _START_CODE_CHANGED,
+        # only when the checkout moved on while the process ran (the result is still the start commit's code)
+        **({"commit_at_write": head} if head != _START_COMMIT else {}),
         "versions": {p: version(p) for p in ("mujoco", "torch", "lerobot", "gymnasium", "pytorch-kinematics", "scipy")},
     }
 

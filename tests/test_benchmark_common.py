@@ -1,0 +1,60 @@
+"""benchmarks/_common.py: a result names the code its process started from, in a real git checkout.
+
+A downstream runner lives for hours while the checkout is committed to; a result that named HEAD at write
+time would credit code the process never ran (this happened: cells of 2026-12-22 named a commit that
+postdated their runner). The checkout here is a real temporary git repository holding a copy of the module.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+CHILD = """
+import json, subprocess, sys
+sys.path.insert(0, "benchmarks")
+import _common
+subprocess.run(sys.argv[1:], check=True)  # the checkout moves on while this process runs
+info = _common.machine_info()
+print(json.dumps({k: info.get(k) for k in ("commit", "uncommitted_code_changes", "commit_at_write")}))
+"""
+
+
+def _git(repo: Path, *args: str) -> str:
+    cmd = ["git", "-c", "user.name=t", "-c", "user.email=t@t", *args]
+    return subprocess.run(cmd, cwd=repo, check=True, capture_output=True, text=True).stdout.strip()
+
+
+def _child(repo: Path, *then: str) -> dict:
+    out = subprocess.run([sys.executable, "-c", CHILD, *then], cwd=repo, check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_result_names_the_start_commit_and_changed_code(tmp_path):
+    repo = tmp_path / "checkout"
+    (repo / "benchmarks" / "results").mkdir(parents=True)
+    shutil.copy(ROOT / "benchmarks" / "_common.py", repo / "benchmarks" / "_common.py")
+    (repo / "code.py").write_text("x = 1\n")
+    (repo / "benchmarks" / "results" / "r.json").write_text("{}\n")
+    _git(repo, "init", "-q")
+    _git(repo, "add", ".")
+    _git(repo, "commit", "-qm", "one")
+    first = _git(repo, "rev-parse", "HEAD")
+
+    moved = _child(
+        repo, "git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "two"
+    )
+    second = _git(repo, "rev-parse", "HEAD")
+    assert second != first
+    assert moved == {"commit": first, "uncommitted_code_changes": False, "commit_at_write": second}
+
+    # a result file changed (a runner writing its ledger) is not changed code; no move, no commit_at_write
+    (repo / "benchmarks" / "results" / "r.json").write_text('{"a": 1}\n')
+    assert _child(repo, "true") == {"commit": second, "uncommitted_code_changes": False, "commit_at_write": None}
+    (repo / "code.py").write_text("x = 2\n")
+    assert _child(repo, "true")["uncommitted_code_changes"] is True
