@@ -58,3 +58,18 @@ def test_result_names_the_start_commit_and_changed_code(tmp_path):
     assert _child(repo, "true") == {"commit": second, "uncommitted_code_changes": False, "commit_at_write": None}
     (repo / "code.py").write_text("x = 2\n")
     assert _child(repo, "true")["uncommitted_code_changes"] is True
+
+
+def test_power_analysis_pairs_by_seed_number():
+    """A report lists only the seeds done; pairing by list position would pair dcoda's seed 0 with dmd's 1."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import downstream_power
+
+    report = {
+        "success": {"t": {"dcoda": [0.40, 0.46, 0.38], "dmd": [0.42, 0.32], "none": [0.26, 0.28, 0.26]}},
+        "success_seeds": {"t": {"dcoda": [0, 1, 3], "dmd": [1, 3], "none": [0, 1, 3]}},
+    }
+    dmd = downstream_power.paired_gaps(report, "dmd")
+    assert [(s, round(g, 6)) for _, s, g in dmd] == [(1, 4.0), (3, 6.0)]
+    assert len(downstream_power.paired_gaps(report, "none")) == 3
+    assert downstream_power.paired_gaps(report, "oracle") == []

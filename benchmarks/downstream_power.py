@@ -1,0 +1,66 @@
+"""How many paired training seeds the downstream comparison needs, from the gaps measured so far.
+
+Reads the committed reports of ``benchmarks/downstream.py`` (``results/downstream_<config>.json``), pairs each
+method with ``dcoda`` by (config, task, training seed) — by seed number, since a report lists only the seeds
+done — and applies the paired-test sample size n = ((z_{1-α/2} + z_{1-β}) · SD / gap)² at α = 0.05, 80% power.
+Configs that share training runs (``cpu64val`` cells count in ``cpu64+steps=3000``) make some pairs
+dependent, so n is a lower bound on what a fresh comparison needs. Prints a table and writes
+``results/downstream_power.json``.
+
+    python benchmarks/downstream_power.py [--configs cpu64,cpu64+steps=3000,cpu64val]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import RESULTS, table, write_result  # noqa: E402
+
+Z = 1.959964 + 0.841621  # two-sided α = 0.05, power 0.8
+
+
+def paired_gaps(report: dict, other: str) -> list[tuple[str, int, float]]:
+    """(task, seed, dcoda − other in points) for every seed both methods finished."""
+    gaps = []
+    for task, methods in report["success"].items():
+        if "dcoda" not in methods or other not in methods:
+            continue
+        seeds = report["success_seeds"][task]
+        by_seed = {m: dict(zip(seeds[m], methods[m], strict=True)) for m in ("dcoda", other)}
+        for seed in sorted(by_seed["dcoda"].keys() & by_seed[other].keys()):
+            gaps.append((task, seed, 100.0 * (by_seed["dcoda"][seed] - by_seed[other][seed])))
+    return gaps
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--configs", default="cpu64,cpu64+steps=3000,cpu64val")
+    parser.add_argument("--gaps", default="5,10", help="effect sizes (points) to size the comparison for")
+    args = parser.parse_args(argv)
+    configs = args.configs.split(",")
+    effects = [float(g) for g in args.gaps.split(",")]
+    rows, out = [], {}
+    for other in ("none", "dmd"):
+        pairs = []
+        for config in configs:
+            report = json.loads((RESULTS / f"downstream_{config}.json").read_text())
+            pairs += [(config, *g) for g in paired_gaps(report, other)]
+        gaps = [g for *_, g in pairs]
+        if len(gaps) < 2:
+            continue
+        mean, sd = statistics.mean(gaps), statistics.stdev(gaps)
+        need = {f"{e:g}": round((Z * sd / e) ** 2, 1) for e in effects}
+        out[f"dcoda-{other}"] = {"pairs": pairs, "n": len(gaps), "mean": mean, "sd": sd, "n_needed": need}
+        rows.append([f"dcoda − {other}", len(gaps), f"{mean:+.1f}", f"{sd:.1f}"] + [f"{v:.0f}" for v in need.values()])
+    print(table(rows, ["gap", "pairs", "mean", "SD", *(f"n for {e:g} pts" for e in effects)]))
+    write_result("downstream_power", {"configs": configs, "alpha": 0.05, "power": 0.8, "gaps": out})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
