@@ -23,7 +23,9 @@ def _git(*args: str) -> str | None:
 
 # The code a result comes from is the code the process loaded, not HEAD when it writes: a downstream
 # runner lives for hours and the checkout is committed to meanwhile. Changed tracked code (results and docs
-# aside) at start makes the commit alone an incomplete account, so that is recorded too.
+# aside) at start makes the commit alone an incomplete account, so that is recorded too. Subprocesses a
+# runner starts later (lerobot-train, augment) import the editable checkout as it is then: `commit_at_write`
+# says that it moved, so keep the checkout still while a comparison runs.
 def _code_changed() -> bool | None:
     pathspec = (":/", ":(top,exclude)benchmarks/results", ":(top,exclude)docs")
     out = _git("status", "--porcelain", "--untracked-files=no", "--", *pathspec)
