@@ -1,8 +1,9 @@
 """How many paired training seeds the downstream comparison needs, from the gaps measured so far.
 
 Reads the committed reports of ``benchmarks/downstream.py`` (``results/downstream_<config>.json``), pairs each
-method with ``dcoda`` by (config, task, training seed) — by seed number, since a report lists only the seeds
-done — and applies the paired-test sample size n = ((z_{1-α/2} + z_{1-β}) · SD / gap)² at α = 0.05, 80% power.
+method with ``dcoda`` by (config, task, training seed) with the report's own pairing
+(``_downstream.report.paired``: by seed number, a report lists only the seeds done) and applies the
+paired-test sample size n = ((z_{1-α/2} + z_{1-β}) · SD / gap)² at α = 0.05, 80% power.
 Configs that share training runs (``cpu64val`` cells count in ``cpu64+steps=3000``) make some pairs
 dependent, so n is a lower bound on what a fresh comparison needs. Prints a table and writes
 ``results/downstream_power.json``.
@@ -20,21 +21,20 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, table, write_result  # noqa: E402
+from _downstream.report import paired  # noqa: E402
 
 Z = 1.959964 + 0.841621  # two-sided α = 0.05, power 0.8
 
 
 def paired_gaps(report: dict, other: str) -> list[tuple[str, int, float]]:
     """(task, seed, dcoda − other in points) for every seed both methods finished."""
-    gaps = []
-    for task, methods in report["success"].items():
-        if "dcoda" not in methods or other not in methods:
-            continue
-        seeds = report["success_seeds"][task]
-        by_seed = {m: dict(zip(seeds[m], methods[m], strict=True)) for m in ("dcoda", other)}
-        for seed in sorted(by_seed["dcoda"].keys() & by_seed[other].keys()):
-            gaps.append((task, seed, 100.0 * (by_seed["dcoda"][seed] - by_seed[other][seed])))
-    return gaps
+    by_task = paired(report["success"], report["success_seeds"], report["config"]["eval_episodes"], base=other)
+    return [
+        (task, seed, diff)
+        for task, methods in by_task.items()
+        if "dcoda" in methods
+        for seed, diff in zip(methods["dcoda"]["seeds"], methods["dcoda"]["diff"], strict=True)
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,12 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     configs = args.configs.split(",")
     effects = [float(g) for g in args.gaps.split(",")]
+    reports = {config: json.loads((RESULTS / f"downstream_{config}.json").read_text()) for config in configs}
     rows, out = [], {}
     for other in ("none", "dmd"):
-        pairs = []
-        for config in configs:
-            report = json.loads((RESULTS / f"downstream_{config}.json").read_text())
-            pairs += [(config, *g) for g in paired_gaps(report, other)]
+        pairs = [(config, *g) for config, report in reports.items() for g in paired_gaps(report, other)]
         gaps = [g for *_, g in pairs]
         if len(gaps) < 2:
             continue

@@ -68,6 +68,7 @@ def test_power_analysis_pairs_by_seed_number():
     report = {
         "success": {"t": {"dcoda": [0.40, 0.46, 0.38], "dmd": [0.42, 0.32], "none": [0.26, 0.28, 0.26]}},
         "success_seeds": {"t": {"dcoda": [0, 1, 3], "dmd": [1, 3], "none": [0, 1, 3]}},
+        "config": {"eval_episodes": 50},
     }
     dmd = downstream_power.paired_gaps(report, "dmd")
     assert [(s, round(g, 6)) for _, s, g in dmd] == [(1, 4.0), (3, 6.0)]
