@@ -1,0 +1,71 @@
+"""benchmarks/augmented_sets.py on real augmented sets of a recorded dataset (identity against warp)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from lerobot_dcoda.configs import AugmentConfig
+from lerobot_dcoda.transform import DCodaTransform
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+import augmented_sets  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def two_sets(lift_ball_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sets")
+    roots = {}
+    for synth in ("identity", "warp"):
+        cfg = AugmentConfig(
+            repo_id=lift_ball_dataset.repo_id,
+            root=lift_ball_dataset.root,
+            output_root=str(out / synth),
+            synthesizer=synth,
+            episodes=[0],
+        )
+        DCodaTransform(cfg).run()
+        roots[synth] = out / synth
+    return Path(lift_ball_dataset.root), roots
+
+
+def test_sets_differ_only_where_the_synthesizer_drew(two_sets):
+    source, roots = two_sets
+    res = augmented_sets.measure(source, {name: (root, root) for name, root in roots.items()})
+    cams = res["cameras"]
+    assert "observation.images.left_wrist" in cams and "observation.images.right_wrist" in cams
+    _, _, replaced = augmented_sets.twin_map(roots["warp"])
+    for name in ("identity", "warp"):
+        st = res["sets"][name]
+        assert st["replaced_frames"] == replaced > 0
+        assert st["twin_frames"] > st["replaced_frames"]
+        for cam in ("observation.images.left_wrist", "observation.images.right_wrist"):
+            assert st[cam]["originals_identical_to_source"], (name, cam)
+    for cam in ("observation.images.left_wrist", "observation.images.right_wrist"):
+        # identity keeps the source image: only the twin's video re-encoding separates it from the source;
+        # warp reprojects to the moved camera, a change several times that.
+        ident, warp = res["sets"]["identity"][cam], res["sets"]["warp"][cam]
+        assert ident["replaced_vs_source_mad"] < 0.5 * warp["replaced_vs_source_mad"], cam
+        pair = res["between"]["identity|warp"][cam]
+        assert pair["replaced_mad"] > 1.0 and pair["frames_differing"] >= replaced
+        assert 0 < pair["replaced_share_of_training_frames"] < 1
+
+
+def test_a_set_against_itself_differs_nowhere_and_mismatched_sets_are_refused(two_sets, lift_ball_dataset, tmp_path):
+    source, roots = two_sets
+    res = augmented_sets.measure(source, {"a": (roots["warp"], roots["warp"]), "b": (roots["warp"], roots["warp"])})
+    for c in res["between"]["a|b"].values():
+        assert c["replaced_mad"] == 0 and c["frames_differing"] == 0 and c["replaced_psnr"] is None
+    other = tmp_path / "ep1"
+    cfg = AugmentConfig(
+        repo_id=lift_ball_dataset.repo_id,
+        root=lift_ball_dataset.root,
+        output_root=str(other),
+        synthesizer="identity",
+        episodes=[1],
+    )
+    DCodaTransform(cfg).run()
+    with pytest.raises(ValueError, match="same episodes"):
+        augmented_sets.measure(source, {"warp": (roots["warp"], roots["warp"]), "ep1": (other, other)})
