@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -31,46 +30,35 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import table, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-STATE = "observation.state"
 
 
-class Frames:
-    """One LeRobot dataset's camera frames (uint8 HWC) and states, looked up by (episode, frame index)."""
+def _episodes(root: Path) -> tuple[list[str], dict[int, dict[str, np.ndarray]]]:
+    """The wrist cameras' names and every episode's wrist frames (uint8) and state, by the project's reader."""
+    from lerobot_dcoda.dataset.reader import SourceDataset
 
-    def __init__(self, root: Path) -> None:
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-        self.ds = LeRobotDataset(f"local/{root.name}", root=root, video_backend="pyav")
-        self.cameras = sorted(k for k, f in self.ds.meta.features.items() if f["dtype"] in ("image", "video"))
-        hf = self.ds.hf_dataset
-        self.episode = np.array([int(x) for x in hf["episode_index"]])
-        self.frame = np.array([int(x) for x in hf["frame_index"]])
-        self.state = np.stack([np.asarray(s, dtype=np.float64) for s in hf[STATE]])
-        self.row = {(e, f): i for i, (e, f) in enumerate(zip(self.episode, self.frame, strict=True))}
-        self._cache: dict[int, dict[str, np.ndarray]] = {}
-
-    def images(self, row: int) -> dict[str, np.ndarray]:
-        if row not in self._cache:
-            item = self.ds[row]
-            self._cache[row] = {
-                k: (item[k].numpy().transpose(1, 2, 0) * 255.0).round().clip(0, 255).astype(np.uint8)
-                for k in self.cameras
-            }
-        return self._cache[row]
+    ds = SourceDataset(f"local/{root.name}", root=root)
+    cams = [ds.layout.left_wrist_key, ds.layout.right_wrist_key]
+    out = {}
+    for ep in ds:
+        out[ep.episode_index] = {k: ep.frames[k] for k in cams} | {"state": ep.state.astype(np.float64)}
+    return cams, out
 
 
-def _mad(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.abs(a.astype(np.int16) - b.astype(np.int16)).mean())
+def _stack(eps: dict[int, dict[str, np.ndarray]], rows: list[tuple[int, int]], key: str) -> np.ndarray:
+    return np.stack([eps[e][key][f] for e, f in rows]) if rows else np.zeros((0, 1, 1, 3), np.uint8)
 
 
-def _psnr(mses: list[float]) -> float | None:
-    """PSNR of the pooled mean squared error (None where every frame is identical)."""
-    mse = float(np.mean(mses)) if mses else 0.0
-    return None if mse == 0 else 10.0 * math.log10(255.0**2 / mse)
+def _mad(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Mean absolute difference in 0-255 levels per pixel (None over no frames)."""
+    return float(np.abs(a.astype(np.int16) - b.astype(np.int16)).mean()) if len(a) else None
 
 
-def _mse(a: np.ndarray, b: np.ndarray) -> float:
-    return float(((a.astype(np.float64) - b.astype(np.float64)) ** 2).mean())
+def _psnr(a: np.ndarray, b: np.ndarray) -> float | None:
+    """PSNR of the frames pooled (None where nothing differs: identical sets or no frames)."""
+    from lerobot_dcoda.synthesis.metrics import psnr
+
+    value = psnr(a, b) if len(a) else float("inf")
+    return value if np.isfinite(value) else None
 
 
 def twin_map(provenance: Path) -> tuple[dict[int, int], set[int], int]:
@@ -83,69 +71,62 @@ def twin_map(provenance: Path) -> tuple[dict[int, int], set[int], int]:
 
 def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
     """Pixel and state differences of augmented sets (name → (pixels root, provenance root)) from one source."""
-    src = Frames(source)
-    loaded = {name: (Frames(pix), *twin_map(prov)) for name, (pix, prov) in sets.items()}
-    cameras = sorted(set(src.cameras).intersection(*(f.cameras for f, *_ in loaded.values())))
-    if not cameras:
-        raise ValueError(f"no camera the source {source} and every set share: compare views of one layout")
+    cameras, src = _episodes(source)
+    loaded = {name: (_episodes(pix)[1], *twin_map(prov)) for name, (pix, prov) in sets.items()}
     layouts = {name: (sorted(twins.items()), sorted(orig)) for name, (_, twins, orig, _) in loaded.items()}
     if len({json.dumps(v) for v in layouts.values()}) != 1:
         raise ValueError("the sets do not hold the same episodes (original and twin): augment them from one source")
     # The scale to read the differences against: how much consecutive frames of one demo differ.
-    steps = [(r, r + 1) for r in range(len(src.episode) - 1) if src.episode[r] == src.episode[r + 1]]
     adjacent = {
-        cam: float(np.mean([_mad(src.images(a)[cam], src.images(b)[cam]) for a, b in steps])) for cam in cameras
+        cam: _mad(
+            np.concatenate([e[cam][1:] for e in src.values()]), np.concatenate([e[cam][:-1] for e in src.values()])
+        )
+        for cam in cameras
     }
     out: dict = {"source": str(source), "cameras": cameras, "source_adjacent_mad": adjacent, "sets": {}, "between": {}}
-    replaced: dict[str, list[tuple[int, int]]] = {}  # set → [(its row, the source row)]
+    # (twin episode, frame) and its (source episode, frame), split by whether the state was replaced
+    replaced: dict[str, list[tuple[int, int]]] = {}
     copied: dict[str, list[tuple[int, int]]] = {}
-    for name, (frames, twins, originals, count) in loaded.items():
+    sources: dict[str, list[tuple[int, int]]] = {}
+    for name, (eps, twins, originals, count) in loaded.items():
         rep, cop = [], []
-        for row, (ep, fi) in enumerate(zip(frames.episode, frames.frame, strict=True)):
-            if ep in twins:
-                srow = src.row[(twins[ep], fi)]
-                moved = not np.allclose(frames.state[row], src.state[srow], atol=1e-6)
-                (rep if moved else cop).append((row, srow))
+        for ep, sep in sorted(twins.items()):
+            moved = ~np.isclose(eps[ep]["state"], src[sep]["state"], atol=1e-6).all(axis=1)
+            rep += [(ep, f) for f in np.flatnonzero(moved)]
+            cop += [(ep, f) for f in np.flatnonzero(~moved)]
         if len(rep) != count:
             raise ValueError(f"{name}: {len(rep)} twin frames have a changed state, its provenance says {count}")
         replaced[name], copied[name] = rep, cop
-        orig_rows = [r for r, ep in enumerate(frames.episode) if ep in originals]
-        stats = {"frames": len(frames.episode), "twin_frames": len(rep) + len(cop), "replaced_frames": len(rep)}
+        sources[name] = [(twins[e], f) for e, f in rep + cop]
+        n_rep = len(rep)
+        stats = {"frames": sum(len(e["state"]) for e in eps.values()), "twin_frames": len(rep + cop)}
+        stats["replaced_frames"] = n_rep
         for cam in cameras:
-            rep_mad = [_mad(frames.images(r)[cam], src.images(s)[cam]) for r, s in rep]
-            rep_mse = [_mse(frames.images(r)[cam], src.images(s)[cam]) for r, s in rep]
-            cop_mad = [_mad(frames.images(r)[cam], src.images(s)[cam]) for r, s in cop]
-            orig_same = all(
-                np.array_equal(
-                    frames.images(r)[cam], src.images(src.row[(int(frames.episode[r]), int(frames.frame[r]))])[cam]
-                )
-                for r in orig_rows
-            )
+            mine, theirs = _stack(eps, rep + cop, cam), _stack(src, sources[name], cam)
             stats[cam] = {
-                "replaced_vs_source_mad": float(np.mean(rep_mad)) if rep_mad else None,
-                "replaced_vs_source_psnr": _psnr(rep_mse),
-                "copied_vs_source_mad": float(np.mean(cop_mad)) if cop_mad else None,
-                "originals_identical_to_source": orig_same,
+                "replaced_vs_source_mad": _mad(mine[:n_rep], theirs[:n_rep]),
+                "replaced_vs_source_psnr": _psnr(mine[:n_rep], theirs[:n_rep]),
+                "copied_vs_source_mad": _mad(mine[n_rep:], theirs[n_rep:]),
+                "originals_identical_to_source": all(np.array_equal(eps[e][cam], src[e][cam]) for e in originals),
             }
         out["sets"][name] = stats
     for a, b in itertools.combinations(loaded, 2):
-        fa, fb = loaded[a][0], loaded[b][0]
-        if not np.array_equal(fa.state, fb.state):
+        ea, eb = loaded[a][0], loaded[b][0]
+        if any(not np.array_equal(ea[e]["state"], eb[e]["state"]) for e in ea):
             raise ValueError(
                 f"{a} and {b} differ in their states: not one sampler seed, their images are not comparable"
             )
+        n_rep, total = len(replaced[a]), sum(len(e["state"]) for e in ea.values())
         pair: dict = {}
         for cam in cameras:
-            rep_mad = [_mad(fa.images(r)[cam], fb.images(r)[cam]) for r, _ in replaced[a]]
-            rep_mse = [_mse(fa.images(r)[cam], fb.images(r)[cam]) for r, _ in replaced[a]]
-            cop_mad = [_mad(fa.images(r)[cam], fb.images(r)[cam]) for r, _ in copied[a]]
-            differing = sum(m > 0 for m in rep_mad) + sum(m > 0 for m in cop_mad)
+            xa, xb = _stack(ea, replaced[a] + copied[a], cam), _stack(eb, replaced[a] + copied[a], cam)
+            per_frame = np.abs(xa.astype(np.int16) - xb.astype(np.int16)).reshape(len(xa), -1).max(axis=1)
             pair[cam] = {
-                "replaced_mad": float(np.mean(rep_mad)) if rep_mad else None,
-                "replaced_psnr": _psnr(rep_mse),
-                "copied_mad": float(np.mean(cop_mad)) if cop_mad else None,
-                "frames_differing": differing,
-                "replaced_share_of_training_frames": len(replaced[a]) / len(fa.episode),
+                "replaced_mad": _mad(xa[:n_rep], xb[:n_rep]),
+                "replaced_psnr": _psnr(xa[:n_rep], xb[:n_rep]),
+                "copied_mad": _mad(xa[n_rep:], xb[n_rep:]),
+                "frames_differing": int((per_frame > 0).sum()),
+                "replaced_share_of_training_frames": n_rep / total,
             }
         out["between"][f"{a}|{b}"] = pair
     return out
