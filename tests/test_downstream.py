@@ -497,6 +497,12 @@ def test_every_variants_augment_flags_parse_into_a_valid_config():
         assert cfg.synthesizer == synthesizer
     nomove = parse(AugmentConfig, [*base, *configs.VARIANTS["identity_nomove"][1]], prog="augment")
     assert nomove.max_translation <= 1e-4 and float(nomove.rotation_bound) == 0.0
+    # the harness puts the config's --k / --seed first and a variant's flags after them: the variant's must win
+    common = [*base, "--k", "6", "--seed", "0"]
+    reseed = parse(AugmentConfig, [*common, *configs.VARIANTS["dmd_reseed"][1]], prog="augment")
+    assert (reseed.k, reseed.seed) == (6, 1)
+    k2 = parse(AugmentConfig, [*common, *configs.VARIANTS["dcoda_k2"][1]], prog="augment")
+    assert (k2.k, k2.seed) == (2, 0)
 
 
 def test_gaps_are_paired_on_the_training_seeds_both_methods_have():

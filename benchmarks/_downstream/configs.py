@@ -18,6 +18,7 @@ ISSUE_METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_dat
 METHODS = (
     *ISSUE_METHODS,
     *("dcoda_paper_rot", "identity_small", "identity_nomove", "duplicate"),  # diagnostics: VARIANTS, Task.duplicate
+    *("dmd_reseed", "dcoda_k2", "dmd_k2"),
 )
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
@@ -30,10 +31,21 @@ SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # augment pipeline (twins written, every k-th state relabelled by IK) with a camera move of at most 0.1 mm and
 # no rotation (joint changes ~3e-4 rad, against ~0.02 rad per control step): it scores like `duplicate` if
 # the perturbation is what costs lift tray its points, like `identity` if something else in the twins does.
+# dmd_reseed: the noise floor of a synthesizer comparison. Under cpu64val dmd led dcoda by 12 points on lift
+# ball (3/3 seeds) although the two training sets differ on ~8% of frames by ~2 levels of 255
+# (augmented_sets.py): dmd's set drawn again with another augment seed (other perturbations, other sampler
+# noise, the same model and quality) shows how far a same-quality redraw of the set moves a cell, which is
+# what a dcoda - dmd gap must exceed to mean anything. dcoda_k2 / dmd_k2: every 2nd state replaced instead of
+# every 6th (the paper found k insensitive): 3x the frames on which the two synthesizers' sets differ, to see
+# whether a bigger difference in the data separates them. Flags come after the config's --k / --seed in the
+# augment command, and the last value of a flag wins (tests/test_downstream.py checks both).
 VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {
     "dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper")),
     "identity_small": ("identity", ("--min-translation", "0.003", "--max-translation", "0.005")),
     "identity_nomove": ("identity", ("--min-translation", "0", "--max-translation", "0.0001", "--rotation-bound", "0")),
+    "dmd_reseed": ("dmd", ("--seed", "1")),
+    "dcoda_k2": ("dcoda", ("--k", "2")),
+    "dmd_k2": ("dmd", ("--k", "2")),
 }
 
 
@@ -42,6 +54,14 @@ def synthesizer_of(method: str) -> str | None:
     if method in VARIANTS:
         return VARIANTS[method][0]
     return method if method in SYNTHESIZERS else None
+
+
+def augment_knob(cfg_value: int, method: str, flag: str) -> int:
+    """A variant's own value of an augment flag the config also sets (``--k``, ``--seed``), else the config's:
+    what the set was actually built with, so that the ledger says so."""
+    flags = VARIANTS[method][1] if method in VARIANTS else ()
+    values = [flags[i + 1] for i in range(len(flags) - 1) if flags[i] == flag]
+    return int(values[-1]) if values else cfg_value
 
 
 LEARNED = ("dcoda", "dmd")
@@ -297,7 +317,7 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "eval_episodes": cfg.eval_episodes,
         "eval_seed": cfg.eval_seed,
         "fine_tune_steps": cfg.fine_tune_steps if synthesizer_of(method) in LEARNED else None,
-        "k": cfg.k if synthesizer_of(method) is not None else None,
+        "k": augment_knob(cfg.k, method, "--k") if synthesizer_of(method) is not None else None,
         **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
         **mask_settings(cfg, synthesizer_of(method)),
         **sampler_settings(cfg, synthesizer_of(method)),

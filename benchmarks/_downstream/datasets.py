@@ -17,6 +17,7 @@ from .configs import (
     REPO,
     VARIANTS,
     BenchConfig,
+    augment_knob,
     mask_settings,
     sampler_settings,
     synthesizer_of,
@@ -166,8 +167,8 @@ class Task:
         params = {
             "synthesizer": synthesizer,
             "model": model,
-            "k": c.k,
-            "seed": c.augment_seed,
+            "k": augment_knob(c.k, method, "--k"),
+            "seed": augment_knob(c.augment_seed, method, "--seed"),
             "demos": done_marker(demos)["params"],
         }
         if extra:
