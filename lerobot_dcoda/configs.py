@@ -99,6 +99,10 @@ class AugmentConfig:
     # Replace every k-th state by its augmented twin (paper §III-D).
     k: int = 6
     seed: int = 0
+    # The synthesizer's sampling-noise seed (the learned models' initial noise; default: `seed`). Another value
+    # draws other images for the same perturbations, states and actions: how far two draws of one model apart
+    # are is the yardstick for any difference between two synthesizers' sets (benchmarks/augmented_sets.py).
+    synthesis_seed: int | None = None
     # Contactless rotation bound: "code" (±0.5°, default, see lerobot_dcoda/perturb/config.py), "paper" (±0.5 rad).
     rotation_bound: str = "code"
     # Camera translation magnitude bounds (metres) of every perturbation, contactless and contact-rich (paper

@@ -353,7 +353,8 @@ class DCodaTransform:
                 if env is None
                 else sim_context_from_relabel(env, rel, rows, np.asarray(ep.frames["sim.state"]), profile),
             )
-            out = synth(batch, seed=perturb.seed * 100003 + ep.episode_index)
+            noise = perturb.seed if self.cfg.synthesis_seed is None else self.cfg.synthesis_seed
+            out = synth(batch, seed=noise * 100003 + ep.episode_index)
             for a, key in (("left", layout.left_wrist_key), ("right", layout.right_wrist_key)):
                 frames[key][rows] = out.images[a]
             for a, key in (("left", layout.left_depth_key), ("right", layout.right_depth_key)):

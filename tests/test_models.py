@@ -242,6 +242,7 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path,
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_dcoda.cli.main import main
+    from lerobot_dcoda.dataset.reader import SourceDataset
     from lerobot_dcoda.models.pipeline import directory_hash
 
     ds = lift_ball_dataset
@@ -260,6 +261,29 @@ def test_augment_with_the_learned_model(lift_ball_dataset, tiny_model, tmp_path,
     src = LeRobotDataset(ds.repo_id, root=ds.root)
     assert aug.meta.total_episodes == src.meta.total_episodes
     assert aug.meta.total_frames == src.meta.total_frames
+    # --synthesis-seed: other sampling noise for the same perturbations: the same states and actions, the same
+    # replaced frames, other images on them (the yardstick benchmarks/augmented_sets.py reads synthesizers by)
+    out_b = tmp_path / "aug_noise"
+    rc = main(
+        ["augment", "--repo-id", ds.repo_id, "--root", ds.root, "--output-repo-id", "local/aug_dcoda_b",
+         "--output-root", str(out_b), "--synthesizer", "dcoda", "--model", str(tiny_model), "--augmented-only",
+         "--num-inference-steps", "2", "--synthesis-seed", "1"]
+    )  # fmt: skip
+    assert rc == 0
+    meta_b = json.loads((out_b / "meta" / "dcoda.json").read_text())
+    assert meta_b["config"]["augment"]["synthesis_seed"] == 1 and meta["config"]["augment"]["synthesis_seed"] is None
+    a_eps = list(SourceDataset("local/aug_dcoda", root=out))
+    b_eps = list(SourceDataset("local/aug_dcoda_b", root=out_b))
+    moved = 0
+    for ea, eb, rec in zip(a_eps, b_eps, [e for e in meta["episodes"] if e["augmented"]], strict=True):
+        np.testing.assert_array_equal(ea.state, eb.state)
+        np.testing.assert_array_equal(ea.action, eb.action)
+        rows = [r["frame_index"] for r in rec["replaced_frames"]]
+        assert rows
+        for key in (ea.layout.left_wrist_key, ea.layout.right_wrist_key):
+            diff = np.abs(ea.frames[key][rows].astype(np.int16) - eb.frames[key][rows].astype(np.int16))
+            moved += int(diff.mean() > 0.5)
+    assert moved == 2 * len(a_eps)  # every twin's both wrist views drew other images
     # a --model that is no model is refused before any work (nothing written)
     rc = main(
         ["augment", "--repo-id", ds.repo_id, "--root", ds.root, "--output-root", str(tmp_path / "aug2"),

@@ -18,7 +18,7 @@ ISSUE_METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_dat
 METHODS = (
     *ISSUE_METHODS,
     *("dcoda_paper_rot", "identity_small", "identity_nomove", "duplicate"),  # diagnostics: VARIANTS, Task.duplicate
-    *("dmd_reseed", "dcoda_k2", "dmd_k2"),
+    *("dmd_renoise", "dmd_reseed", "dcoda_k2", "dmd_k2"),
 )
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
@@ -31,18 +31,21 @@ SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # augment pipeline (twins written, every k-th state relabelled by IK) with a camera move of at most 0.1 mm and
 # no rotation (joint changes ~3e-4 rad, against ~0.02 rad per control step): it scores like `duplicate` if
 # the perturbation is what costs lift tray its points, like `identity` if something else in the twins does.
-# dmd_reseed: the noise floor of a synthesizer comparison. Under cpu64val dmd led dcoda by 12 points on lift
-# ball (3/3 seeds) although the two training sets differ on ~8% of frames by ~2 levels of 255
-# (augmented_sets.py): dmd's set drawn again with another augment seed (other perturbations, other sampler
-# noise, the same model and quality) shows how far a same-quality redraw of the set moves a cell, which is
-# what a dcoda - dmd gap must exceed to mean anything. dcoda_k2 / dmd_k2: every 2nd state replaced instead of
-# every 6th (the paper found k insensitive): 3x the frames on which the two synthesizers' sets differ, to see
-# whether a bigger difference in the data separates them. Flags come after the config's --k / --seed in the
+# dmd_renoise / dmd_reseed: the noise floor of a synthesizer comparison. Under cpu64val dmd led dcoda by 12
+# points on lift ball (3/3 seeds) although the two training sets differ on ~8% of frames by ~2 levels of 255
+# (augmented_sets.py). dmd_renoise is dmd's set with other sampling noise (augment --synthesis-seed 1): the
+# same perturbations, states and actions, other images from the same model, i.e. a change of exactly the kind
+# dcoda vs dmd is, with no difference in method; augmented_sets.py measures its size against dcoda vs dmd, a
+# cell of it how far such a change moves success. dmd_reseed redraws the perturbations too (--seed 1).
+# dcoda_k2 / dmd_k2: every 2nd state replaced instead of every 6th (the paper found k insensitive): 3x the
+# frames on which the two synthesizers' sets differ, to see whether a bigger difference in the data separates
+# them. Flags come after the config's --k / --seed in the
 # augment command, and the last value of a flag wins (tests/test_downstream.py checks both).
 VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {
     "dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper")),
     "identity_small": ("identity", ("--min-translation", "0.003", "--max-translation", "0.005")),
     "identity_nomove": ("identity", ("--min-translation", "0", "--max-translation", "0.0001", "--rotation-bound", "0")),
+    "dmd_renoise": ("dmd", ("--synthesis-seed", "1")),
     "dmd_reseed": ("dmd", ("--seed", "1")),
     "dcoda_k2": ("dcoda", ("--k", "2")),
     "dmd_k2": ("dmd", ("--k", "2")),
