@@ -39,8 +39,8 @@ SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # cell of it how far such a change moves success. dmd_reseed redraws the perturbations too (--seed 1).
 # dcoda_k2 / dmd_k2: every 2nd state replaced instead of every 6th (the paper found k insensitive): 3x the
 # frames on which the two synthesizers' sets differ, to see whether a bigger difference in the data separates
-# them. Flags come after the config's --k / --seed in the
-# augment command, and the last value of a flag wins (tests/test_downstream.py checks both).
+# them. A variant's flags come after the config's --k / --seed in the augment command, and the last value of
+# a flag wins (tests/test_downstream.py checks both).
 VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {
     "dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper")),
     "identity_small": ("identity", ("--min-translation", "0.003", "--max-translation", "0.005")),
