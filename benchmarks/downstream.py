@@ -23,6 +23,7 @@ JSON and the chart show the finished cells and mark the missing ones.
     .venv/bin/python benchmarks/downstream.py --config cpu --dry-run          # list the cells and shared steps
     .venv/bin/python benchmarks/downstream.py --config cpu                    # run (resumes where it stopped)
     .venv/bin/python benchmarks/downstream.py --config cpu --report-only      # table/JSON/PNG from what is done
+    .venv/bin/python benchmarks/downstream.py --config cpu --prepare-only     # build the cells' data, train nothing
     .venv/bin/python benchmarks/downstream.py --config cpu --tasks coordinated_lift_ball --methods none,dcoda \\
         --seeds 0 --steps 200 --eval-episodes 5       # a probe: its own work dir, ledger and summary
 
@@ -202,6 +203,19 @@ def order(cfg: BenchConfig) -> list[tuple[str, str, int]]:
     return [(t, m, s) for s in cfg.seeds for t in cfg.tasks for m in cfg.methods]
 
 
+def prepare(cfg: BenchConfig, tasks: dict[str, Task]) -> None:
+    """Build what the selected cells train on, finished cells' too, and train nothing.
+
+    For looking at the data before spending ACT time on it (``benchmarks/augmented_sets.py`` compares two
+    methods' policy views), or for building a sitting's sets while the machine is otherwise idle. Each step is
+    the same cached build a cell makes (one per task and method, whatever the seeds), so the cells reuse it.
+    """
+    for t, m in dict.fromkeys((t, m) for t, m, _ in order(cfg)):
+        todo = [x for x in tasks[t].shared_steps(m) if not tasks[t].cached(x)]
+        log(f"shared steps of {t} / {m}: " + (f"building {', '.join(todo)}" if todo else "all built before"))
+        tasks[t].policy_view(m)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", choices=sorted(CONFIGS), default="cpu")
@@ -242,6 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-budget", type=float, help="seconds: start no new cell after this (then report)")
     p.add_argument("--dry-run", action="store_true", help="list the cells and shared steps; run nothing")
     p.add_argument("--report-only", action="store_true", help="table/JSON/PNG from the finished cells; run nothing")
+    p.add_argument(
+        "--prepare-only",
+        action="store_true",
+        help="build the selected cells' shared steps (demos, fine-tunes, augmented sets, policy views), train nothing",
+    )
     p.add_argument("--keep-going", action="store_true", help="a failing cell is logged and skipped, not fatal")
     return p
 
@@ -282,6 +301,9 @@ def main(argv: list[str] | None = None) -> int:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise SystemExit(f"another downstream run holds {work}/.lock; use --report-only to see progress") from None
+        if args.prepare_only:
+            prepare(cfg, tasks)
+            return 0
         t_start = time.perf_counter()
         failures = []
         for t, m, s in order(cfg):

@@ -9,7 +9,7 @@ Python API (``DCodaTransform(cfg)(...)``) both call :meth:`DCodaTransform.run`.
 from __future__ import annotations
 
 import os
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +79,28 @@ def _contact_inputs(ep, fps: float):
     if not bad.any():
         return inputs
     return replace(inputs, state=_fill_nonfinite(st, bad), action=_fill_nonfinite(ac, bad))
+
+
+@dataclass(frozen=True)
+class _RunParts:
+    """What every episode of one run is augmented with: built once by ``run()``, read by each episode.
+
+    ``noise_seed`` is the learned models' sampling noise (``--synthesis-seed``, else ``--seed``), resolved once
+    so that every episode of a run, in any shard, draws from the same rule (seed * 100003 + episode index).
+    ``stats`` is the run's tally, the only part an episode changes.
+    """
+
+    source: Any
+    profile: Any
+    kin: Any
+    synth: Any
+    perturb: Any
+    contact: Any
+    env: Any
+    mount_masks: Any
+    scene: Any
+    noise_seed: int
+    stats: dict[str, int]
 
 
 class DCodaTransform:
@@ -211,19 +233,25 @@ class DCodaTransform:
             mount_masks = gripper_masks_for(
                 profile, h, calib, source.layout.has_depth, c.gripper_masks, contact_aware=True
             )
-        scene = self._scene_motion(profile, synth, source.layout.has_depth)
         state = {"contact_frames": 0, "frames": 0, "augmented": 0, "infeasible": 0, "skipped_invalid": 0}
-
-        def augment_episode(ep):
-            return self._augment_episode(
-                ep, source, profile, kin, synth, perturb, contact, env, mount_masks, state, scene
-            )
-
+        parts = _RunParts(
+            source=source,
+            profile=profile,
+            kin=kin,
+            synth=synth,
+            perturb=perturb,
+            contact=contact,
+            env=env,
+            mount_masks=mount_masks,
+            scene=self._scene_motion(profile, synth, source.layout.has_depth),
+            noise_seed=c.seed if c.synthesis_seed is None else c.synthesis_seed,
+            stats=state,
+        )
         result = write_augmented(
             source,
             self.output_root(),
             self.output_repo_id(),
-            augment_episode,
+            lambda ep: self._augment_episode(ep, parts),
             config={
                 "augment": recorded_config(c),
                 "perturb": asdict(perturb),
@@ -281,12 +309,14 @@ class DCodaTransform:
         return gym_dcoda.make_env(task, wrist_size=h, front_size=h, depth=True)
 
     # ------------------------------------------------------------- per episode
-    def _augment_episode(self, ep, source, profile, kin, synth, perturb, contact, env, mount_masks, stats, scene=None):
+    def _augment_episode(self, ep, run: _RunParts):
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
         from .synthesis.masks import held_object_masks
 
+        source, profile, kin, synth, perturb, env = run.source, run.profile, run.kin, run.synth, run.perturb, run.env
+        mount_masks, scene, stats = run.mount_masks, run.scene, run.stats
         layout = source.layout
         n = len(ep)
         bad = np.zeros(n, dtype=bool)
@@ -301,7 +331,7 @@ class DCodaTransform:
                 bad |= np.any((q < ak.lower - 1e-6) | (q > ak.upper + 1e-6), axis=1)
         state = _fill_nonfinite(raw, bad)
         action = _fill_nonfinite(np.asarray(ep.action, np.float64), bad)
-        flags = contact.detect(_contact_inputs(ep, float(source.fps))).per_arm
+        flags = run.contact.detect(_contact_inputs(ep, float(source.fps))).per_arm
         rel = relabel_episode(kin, state, action, flags, perturb, episode_index=ep.episode_index)
         rows = np.flatnonzero(rel.augmented & ~bad)
         stats["frames"] += n
@@ -353,8 +383,7 @@ class DCodaTransform:
                 if env is None
                 else sim_context_from_relabel(env, rel, rows, np.asarray(ep.frames["sim.state"]), profile),
             )
-            noise = perturb.seed if self.cfg.synthesis_seed is None else self.cfg.synthesis_seed
-            out = synth(batch, seed=noise * 100003 + ep.episode_index)
+            out = synth(batch, seed=run.noise_seed * 100003 + ep.episode_index)
             for a, key in (("left", layout.left_wrist_key), ("right", layout.right_wrist_key)):
                 frames[key][rows] = out.images[a]
             for a, key in (("left", layout.left_depth_key), ("right", layout.right_depth_key)):

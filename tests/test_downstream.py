@@ -156,8 +156,13 @@ def test_small_policy_view_and_duplicate_control(tmp_path):
     args = TINY + ["--policy-image-size", "32", "--work-dir", str(work)]
     args[args.index("--methods") + 1] = "none,duplicate"
     args += ["--results", str(tmp_path / "d.json"), "--plot", ""]
-    assert ds.main(args) == 0
+    # --prepare-only builds what the cells train on and trains nothing; the run then reuses those builds
+    assert ds.main([*args, "--prepare-only"]) == 0
     task = work / "coordinated_lift_ball"
+    assert not (task / "cells").exists() and not (tmp_path / "d.json").exists()
+    built = {m: (task / "policy_view" / m / ".bench_done.json").read_bytes() for m in ("none", "duplicate")}
+    assert ds.main(args) == 0
+    assert {m: (task / "policy_view" / m / ".bench_done.json").read_bytes() for m in built} == built
     demos = LeRobotDataset("d", root=task / "demos")
     twice = LeRobotDataset("d2", root=task / "duplicate")
     assert twice.meta.total_episodes == 2 * demos.meta.total_episodes
@@ -483,6 +488,30 @@ def test_a_fine_tunes_fingerprint_is_its_parameters_not_its_files(tmp_path):
     assert datasets.model_fingerprint(str(tmp_path / "missing")) is None
 
 
+def test_a_built_folders_marker_holds_digests_of_its_bytes(tmp_path):
+    """Two builds of the same bytes get the same digests (so two sittings' cells can be told to have trained on
+    identical data); a changed frame changes both; a change only in meta/ (float-summed stats) leaves
+    ``data_sha256`` alone. The digests are no parameters: the second build with other bytes is still reused."""
+    runner = _part("runner")
+
+    def build(name: str, frame: bytes, stats: str):
+        def fill(tmp: Path) -> None:
+            (tmp / "data").mkdir(parents=True)
+            (tmp / "meta").mkdir()
+            (tmp / "data" / "chunk.parquet").write_bytes(frame)
+            (tmp / "meta" / "stats.json").write_text(stats)
+
+        return runner.done_marker(runner.build_step(tmp_path / name, {"p": 1}, fill, name))
+
+    a = build("a", b"frame", '{"mean": 0.1}')
+    assert build("b", b"frame", '{"mean": 0.1}') | {"seconds": 0} == a | {"seconds": 0}
+    other_meta = build("c", b"frame", '{"mean": 0.10000001}')
+    assert other_meta["data_sha256"] == a["data_sha256"] and other_meta["content_sha256"] != a["content_sha256"]
+    other_frame = build("d", b"frame2", '{"mean": 0.1}')
+    assert other_frame["data_sha256"] != a["data_sha256"] and other_frame["content_sha256"] != a["content_sha256"]
+    runner.build_step(tmp_path / "a", {"p": 1}, lambda tmp: pytest.fail("rebuilt"), "a")  # reused by its params
+
+
 def test_every_variants_augment_flags_parse_into_a_valid_config():
     """A variant's flags reach `augment` only when its cell runs, tens of minutes in: a misspelt or out-of-range
     flag must fail here instead. identity_nomove is the pipeline without a move: at most 0.1 mm, no rotation."""
@@ -491,18 +520,47 @@ def test_every_variants_augment_flags_parse_into_a_valid_config():
 
     configs = _part("configs")
     base = ["--repo-id", "local/x", "--output-repo-id", "local/y"]
-    for method, (synthesizer, flags) in configs.VARIANTS.items():
-        assert method in configs.METHODS and synthesizer in configs.SYNTHESIZERS
-        cfg = parse(AugmentConfig, [*base, "--synthesizer", synthesizer, *flags], prog="augment")
-        assert cfg.synthesizer == synthesizer
-    nomove = parse(AugmentConfig, [*base, *configs.VARIANTS["identity_nomove"][1]], prog="augment")
+    cfg64 = configs.CONFIGS["cpu64val"]
+    for method, variant in configs.VARIANTS.items():
+        assert method in configs.METHODS and variant.synthesizer in configs.SYNTHESIZERS
+        # the command the harness builds: the resolved --k / --seed once, then the variant's own flags
+        k, seed = configs.augment_k(cfg64, method), configs.augment_seed(cfg64, method)
+        cmd = [*base, "--synthesizer", variant.synthesizer, "--k", str(k), "--seed", str(seed), *variant.flags]
+        cfg = parse(AugmentConfig, cmd, prog="augment")
+        assert (cfg.synthesizer, cfg.k, cfg.seed) == (variant.synthesizer, k, seed)
+        assert "--k" not in variant.flags and "--seed" not in variant.flags  # set by field, never twice
+    nomove = parse(AugmentConfig, [*base, *configs.VARIANTS["identity_nomove"].flags], prog="augment")
     assert nomove.max_translation <= 1e-4 and float(nomove.rotation_bound) == 0.0
-    # the harness puts the config's --k / --seed first and a variant's flags after them: the variant's must win
-    common = [*base, "--k", "6", "--seed", "0"]
-    reseed = parse(AugmentConfig, [*common, *configs.VARIANTS["dmd_reseed"][1]], prog="augment")
-    assert (reseed.k, reseed.seed) == (6, 1)
-    k2 = parse(AugmentConfig, [*common, *configs.VARIANTS["dcoda_k2"][1]], prog="augment")
-    assert (k2.k, k2.seed) == (2, 0)
+    assert (configs.augment_k(cfg64, "dmd_reseed"), configs.augment_seed(cfg64, "dmd_reseed")) == (6, 1)
+    assert (configs.augment_k(cfg64, "dcoda_k2"), configs.augment_seed(cfg64, "dcoda_k2")) == (2, 0)
+    assert (configs.augment_k(cfg64, "dcoda"), configs.augment_seed(cfg64, "dcoda")) == (6, 0)
+    # what the ledger records of a variant: its changes in augment's own spelling
+    assert configs.VARIANTS["dcoda_k2"].augment_flags == ("--k", "2")
+    assert configs.VARIANTS["dmd_renoise"].augment_flags == ("--synthesis-seed", "1")
+
+
+def test_every_committed_cell_of_a_named_config_is_still_current():
+    """A finished cell counts only while its stored settings equal ``cell_settings`` now (and a variant's set
+    was built with the variant's flags): a change to the harness that silently altered them would make a fresh
+    checkout retrain every measured cell. Probes (``cpu64+steps=3000``...) are checked by their own configs."""
+    configs = _part("configs")
+    root = ROOT / "benchmarks" / "results" / "downstream_cells"
+    checked = 0
+    for name, cfg in configs.CONFIGS.items():
+        for f in sorted((root / name).glob("*/*.json")):
+            res = json.loads(f.read_text())
+            s = res["settings"]
+            assert configs.cell_settings(cfg, s["task"], s["method"], s["seed"]) == s, f
+            if s["method"] in configs.VARIANTS:
+                built = res["dataset_marker"]["params"]["source"]
+                variant = configs.VARIANTS[s["method"]]
+                assert built["augment_flags"] == list(variant.augment_flags), f
+                assert (built["k"], built["seed"]) == (
+                    configs.augment_k(cfg, s["method"]),
+                    configs.augment_seed(cfg, s["method"]),
+                ), f
+            checked += 1
+    assert checked >= 80  # cpu, cpu64, cpu64te, cpu64val: 88 cells on 2026-12-23
 
 
 def test_gaps_are_paired_on_the_training_seeds_both_methods_have():

@@ -21,9 +21,9 @@ METHODS = (
     *("dmd_renoise", "dmd_reseed", "dcoda_k2", "dmd_k2"),
 )
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
-# Augmentation variants: method -> (synthesizer, extra `augment` flags). dcoda_paper_rot: the paper's stated
-# +-0.5 rad contactless rotation bound instead of the code's +-0.5 deg default (issue 3 asks the default to be
-# chosen by measurement in the model benchmark, nvs_quality's by_range, and downstream: this cell).
+# Augmentation variants: method -> Variant (a synthesizer, what it changes of augment). dcoda_paper_rot: the
+# paper's stated +-0.5 rad contactless rotation bound instead of the code's +-0.5 deg default (issue 3 asks the
+# default to be chosen by measurement in the model benchmark, nvs_quality's by_range, and downstream: this cell).
 # identity_small: relabelling alone with 3-5 mm camera moves instead of 1-2 cm. On the CPU budget lift tray's
 # identity (and oracle) sets trained worse than none (4, 8% vs 24, 20% over training seeds 0-1): does a
 # smaller state displacement hurt less? (Contact-rich frames may find no feasible shared move that small and
@@ -39,32 +39,60 @@ SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # cell of it how far such a change moves success. dmd_reseed redraws the perturbations too (--seed 1).
 # dcoda_k2 / dmd_k2: every 2nd state replaced instead of every 6th (the paper found k insensitive): 3x the
 # frames on which the two synthesizers' sets differ, to see whether a bigger difference in the data separates
-# them. A variant's flags come after the config's --k / --seed in the augment command, and the last value of
-# a flag wins (tests/test_downstream.py checks both).
-VARIANTS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "dcoda_paper_rot": ("dcoda", ("--rotation-bound", "paper")),
-    "identity_small": ("identity", ("--min-translation", "0.003", "--max-translation", "0.005")),
-    "identity_nomove": ("identity", ("--min-translation", "0", "--max-translation", "0.0001", "--rotation-bound", "0")),
-    "dmd_renoise": ("dmd", ("--synthesis-seed", "1")),
-    "dmd_reseed": ("dmd", ("--seed", "1")),
-    "dcoda_k2": ("dcoda", ("--k", "2")),
-    "dmd_k2": ("dmd", ("--k", "2")),
+# them.
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """An augmented method that is a synthesizer with some of ``augment``'s settings changed.
+
+    What the config itself sets (``k``, ``augment_seed``) a variant overrides by field, so the augment command
+    holds each flag once; ``flags`` are the augment options no config sets.
+    """
+
+    synthesizer: str
+    k: int | None = None  # replace every k-th state (None: the config's k)
+    seed: int | None = None  # augment --seed, the perturbations' seed (None: the config's augment_seed)
+    flags: tuple[str, ...] = ()
+
+    @property
+    def augment_flags(self) -> tuple[str, ...]:
+        """All the variant changes, as augment flags: what its cells' settings and its set's parameters record
+        (the ledger's keys: for a measured variant they must stay as they were)."""
+        own = [("--k", self.k), ("--seed", self.seed)]
+        return (*(x for flag, v in own if v is not None for x in (flag, str(v))), *self.flags)
+
+
+VARIANTS: dict[str, Variant] = {
+    "dcoda_paper_rot": Variant("dcoda", flags=("--rotation-bound", "paper")),
+    "identity_small": Variant("identity", flags=("--min-translation", "0.003", "--max-translation", "0.005")),
+    "identity_nomove": Variant(
+        "identity", flags=("--min-translation", "0", "--max-translation", "0.0001", "--rotation-bound", "0")
+    ),
+    "dmd_renoise": Variant("dmd", flags=("--synthesis-seed", "1")),
+    "dmd_reseed": Variant("dmd", seed=1),
+    "dcoda_k2": Variant("dcoda", k=2),
+    "dmd_k2": Variant("dmd", k=2),
 }
 
 
 def synthesizer_of(method: str) -> str | None:
     """The synthesizer an augmented method uses (None for the unaugmented ones)."""
     if method in VARIANTS:
-        return VARIANTS[method][0]
+        return VARIANTS[method].synthesizer
     return method if method in SYNTHESIZERS else None
 
 
-def augment_knob(cfg_value: int, method: str, flag: str) -> int:
-    """A variant's own value of an augment flag the config also sets (``--k``, ``--seed``), else the config's:
-    what the set was actually built with, so that the ledger says so."""
-    flags = VARIANTS[method][1] if method in VARIANTS else ()
-    values = [flags[i + 1] for i in range(len(flags) - 1) if flags[i] == flag]
-    return int(values[-1]) if values else cfg_value
+def augment_k(cfg: BenchConfig, method: str) -> int:
+    """The k an augmented method's set is built with: its variant's, else the config's."""
+    k = VARIANTS[method].k if method in VARIANTS else None
+    return cfg.k if k is None else k
+
+
+def augment_seed(cfg: BenchConfig, method: str) -> int:
+    """The perturbation seed an augmented method's set is built with: its variant's, else the config's."""
+    seed = VARIANTS[method].seed if method in VARIANTS else None
+    return cfg.augment_seed if seed is None else seed
 
 
 LEARNED = ("dcoda", "dmd")
@@ -320,8 +348,8 @@ def cell_settings(cfg: BenchConfig, task: str, method: str, seed: int) -> dict:
         "eval_episodes": cfg.eval_episodes,
         "eval_seed": cfg.eval_seed,
         "fine_tune_steps": cfg.fine_tune_steps if synthesizer_of(method) in LEARNED else None,
-        "k": augment_knob(cfg.k, method, "--k") if synthesizer_of(method) is not None else None,
-        **({"augment_flags": list(VARIANTS[method][1])} if method in VARIANTS else {}),
+        "k": augment_k(cfg, method) if synthesizer_of(method) is not None else None,
+        **({"augment_flags": list(VARIANTS[method].augment_flags)} if method in VARIANTS else {}),
         **mask_settings(cfg, synthesizer_of(method)),
         **sampler_settings(cfg, synthesizer_of(method)),
         **({"policy_image_size": cfg.policy_size} if cfg.policy_size != cfg.image_size else {}),

@@ -17,7 +17,8 @@ from .configs import (
     REPO,
     VARIANTS,
     BenchConfig,
-    augment_knob,
+    augment_k,
+    augment_seed,
     mask_settings,
     sampler_settings,
     synthesizer_of,
@@ -162,17 +163,19 @@ class Task:
         demos = self.demos()
         synthesizer = synthesizer_of(method)
         assert synthesizer is not None, method
-        extra = VARIANTS[method][1] if method in VARIANTS else ()
+        variant = VARIANTS.get(method)
+        extra = variant.flags if variant else ()
         model = self.model(synthesizer) if synthesizer in LEARNED else None
+        k, seed = augment_k(c, method), augment_seed(c, method)
         params = {
             "synthesizer": synthesizer,
             "model": model,
-            "k": augment_knob(c.k, method, "--k"),
-            "seed": augment_knob(c.augment_seed, method, "--seed"),
+            "k": k,
+            "seed": seed,
             "demos": done_marker(demos)["params"],
         }
-        if extra:
-            params["augment_flags"] = list(extra)
+        if variant:
+            params["augment_flags"] = list(variant.augment_flags)
         sampler: list[str] = []
         if model is not None:
             params["model_fingerprint"] = model_fingerprint(model)
@@ -186,7 +189,7 @@ class Task:
 
         def build(tmp: Path) -> None:
             common = ["--repo-id", self.repo_id, "--root", str(demos), "--synthesizer", synthesizer]
-            common += ["--k", str(c.k), "--seed", str(c.augment_seed), *masks, *sampler, *extra]
+            common += ["--k", str(k), "--seed", str(seed), *masks, *sampler, *extra]
             if model is not None:
                 common += ["--model", model]
             out = ["--output-repo-id", f"{self.repo_id}_{method}", "--output-root", str(tmp), "--overwrite"]

@@ -7,6 +7,7 @@ hangs, and a shared folder is moved into place only when complete, with a marker
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import shutil
@@ -66,6 +67,29 @@ def done_marker(path: Path) -> dict | None:
     return json.loads(f.read_text()) if f.is_file() else None
 
 
+def content_digests(root: Path) -> dict:
+    """What a built folder holds, byte for byte: ``content_sha256`` over every file, ``data_sha256`` over all
+    but ``meta/`` (the float-summed statistics there may differ in the last bits when the same frames are
+    assembled in another order).
+
+    Kept beside the parameters, never compared with them: a rebuild on another host or day is reused by its
+    parameters, and the digest in a cell's ledger entry tells afterwards whether two sittings' cells trained on
+    the very same bytes (the same settings rerun elsewhere has given other policies; was it the data?).
+    """
+    every, data = hashlib.sha256(), hashlib.sha256()
+    for f in sorted(p for p in root.rglob("*") if p.is_file() and p.name != DONE):
+        rel = f.relative_to(root).as_posix()
+        h = hashlib.sha256()
+        with f.open("rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+        line = f"{rel} {h.hexdigest()}\n".encode()
+        every.update(line)
+        if not rel.startswith("meta/"):
+            data.update(line)
+    return {"content_sha256": every.hexdigest()[:16], "data_sha256": data.hexdigest()[:16]}
+
+
 def build_step(path: Path, params: dict, build, what: str) -> Path:
     """Reuse ``path`` when its marker says it was built with ``params``; else build it in a scratch sibling.
 
@@ -85,7 +109,8 @@ def build_step(path: Path, params: dict, build, what: str) -> Path:
     log(f"building {what} ...")
     build(tmp)
     seconds = time.perf_counter() - t0
-    (tmp / DONE).write_text(json.dumps({"params": params, "seconds": seconds}, indent=2))
+    marker = {"params": params, "seconds": seconds, **content_digests(tmp)}
+    (tmp / DONE).write_text(json.dumps(marker, indent=2))
     shutil.rmtree(path, ignore_errors=True)
     os.replace(tmp, path)
     log(f"built {what} in {seconds:.0f} s")
