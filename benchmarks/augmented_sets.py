@@ -10,7 +10,9 @@ re-encoding of the twins' copied frames (a video dataset re-encodes every frame 
 Pixels are read from what the policy trains on: by default the downstream harness's policy view of each
 method (``outputs/downstream/<config>/<task>/policy_view/<method>``, the wrist cameras at the policy's size)
 against the view of ``none`` (the source demos), with the twin-to-source mapping from the augmented set's
-provenance (``augmented/<method>/meta/dcoda.json``). ``--sets`` measures any augmented sets instead.
+provenance (``augmented/<method>/meta/dcoda.json``); ``benchmarks/downstream.py --config cpu64val --methods
+none,dcoda,dmd --prepare-only`` builds them without training anything. ``--sets`` measures any augmented sets
+instead.
 
     python benchmarks/augmented_sets.py --config cpu64val --tasks coordinated_lift_tray --methods dcoda,dmd
     python benchmarks/augmented_sets.py --source DEMOS --sets identity=AUG1,warp=AUG2 --name mine
