@@ -98,6 +98,10 @@ class AugmentConfig:
     robot_profile: str | None = None
     # Replace every k-th state by its augmented twin (paper §III-D).
     k: int = 6
+    # Augmented twins per source episode (the paper makes one). Twin j replaces the states of phase j mod k
+    # (frames j, j+k, ...) with perturbations of its own, so up to k twins augment disjoint states: k twins
+    # cover every state once; beyond k the phases repeat with new perturbations. Twin 0 is the one-twin run's.
+    num_twins: int = 1
     seed: int = 0
     # The synthesizer's sampling-noise seed (the learned models' initial noise; default: `seed`). Another value
     # draws other images for the same perturbations, states and actions: how far two draws of one model apart

@@ -86,8 +86,9 @@ class _RunParts:
     """What every episode of one run is augmented with: built once by ``run()``, read by each episode.
 
     ``noise_seed`` is the learned models' sampling noise (``--synthesis-seed``, else ``--seed``), resolved once
-    so that every episode of a run, in any shard, draws from the same rule (seed * 100003 + episode index).
-    ``stats`` is the run's tally, the only part an episode changes.
+    so that every episode of a run, in any shard, draws from the same rule (:func:`synthesis_noise_seed`).
+    ``stats`` is the run's tally, the only part an episode changes; ``contact_cache`` keeps the last episode's
+    contact flags, which all its twins share (the writer makes one episode's twins one after another).
     """
 
     source: Any
@@ -101,6 +102,24 @@ class _RunParts:
     scene: Any
     noise_seed: int
     stats: dict[str, int]
+    contact_cache: dict[int, Any]
+
+
+def synthesis_noise_seed(noise_seed: int, episode: int, twin: int) -> int:
+    """The learned synthesizers' noise seed of one twin. Twin 0 keeps the rule of single-twin runs
+    (seed * 100003 + episode), so their images are unchanged; other twins get a hashed seed of their own."""
+    if twin == 0:
+        return noise_seed * 100003 + episode
+    return int(np.random.SeedSequence([int(noise_seed), int(episode), int(twin)]).generate_state(1)[0])
+
+
+def twin_perturb_config(perturb, twin: int):
+    """Twin j replaces the states of phase (phase + j) mod k, so the first k twins augment disjoint states."""
+    from dataclasses import replace
+
+    if twin == 0:
+        return perturb
+    return replace(perturb, replace_phase=(perturb.replace_phase + twin) % perturb.replace_every)
 
 
 class DCodaTransform:
@@ -116,6 +135,8 @@ class DCodaTransform:
     def __init__(self, cfg: AugmentConfig) -> None:
         if cfg.k < 1:
             raise ValueError(f"--k must be >= 1 (replace every k-th state), got {cfg.k}")
+        if cfg.num_twins < 1:
+            raise ValueError(f"--num-twins must be >= 1 (augmented twins per source episode), got {cfg.num_twins}")
         from .synthesis.masks import GRIPPER_MASK_MODES
 
         if cfg.gripper_masks not in GRIPPER_MASK_MODES:
@@ -246,12 +267,14 @@ class DCodaTransform:
             scene=self._scene_motion(profile, synth, source.layout.has_depth),
             noise_seed=c.seed if c.synthesis_seed is None else c.synthesis_seed,
             stats=state,
+            contact_cache={},
         )
         result = write_augmented(
             source,
             self.output_root(),
             self.output_repo_id(),
-            lambda ep: self._augment_episode(ep, parts),
+            lambda ep, twin: self._augment_episode(ep, parts, twin),
+            num_twins=c.num_twins,
             config={
                 "augment": recorded_config(c),
                 "perturb": asdict(perturb),
@@ -309,7 +332,7 @@ class DCodaTransform:
         return gym_dcoda.make_env(task, wrist_size=h, front_size=h, depth=True)
 
     # ------------------------------------------------------------- per episode
-    def _augment_episode(self, ep, run: _RunParts):
+    def _augment_episode(self, ep, run: _RunParts, twin: int = 0):
         from .dataset.writer import AugmentedEpisode
         from .perturb.relabel import relabel_episode
         from .synthesis import SynthesisBatch, sim_context_from_relabel
@@ -331,8 +354,14 @@ class DCodaTransform:
                 bad |= np.any((q < ak.lower - 1e-6) | (q > ak.upper + 1e-6), axis=1)
         state = _fill_nonfinite(raw, bad)
         action = _fill_nonfinite(np.asarray(ep.action, np.float64), bad)
-        flags = run.contact.detect(_contact_inputs(ep, float(source.fps))).per_arm
-        rel = relabel_episode(kin, state, action, flags, perturb, episode_index=ep.episode_index)
+        cache = run.contact_cache
+        if ep.episode_index not in cache:
+            cache.clear()  # one episode at a time: its twins are made one after another
+            cache[ep.episode_index] = run.contact.detect(_contact_inputs(ep, float(source.fps))).per_arm
+        flags = cache[ep.episode_index]
+        rel = relabel_episode(
+            kin, state, action, flags, twin_perturb_config(perturb, twin), episode_index=ep.episode_index, twin=twin
+        )
         rows = np.flatnonzero(rel.augmented & ~bad)
         stats["frames"] += n
         stats["contact_frames"] += int(rel.contact.sum())
@@ -383,7 +412,7 @@ class DCodaTransform:
                 if env is None
                 else sim_context_from_relabel(env, rel, rows, np.asarray(ep.frames["sim.state"]), profile),
             )
-            out = synth(batch, seed=run.noise_seed * 100003 + ep.episode_index)
+            out = synth(batch, seed=synthesis_noise_seed(run.noise_seed, ep.episode_index, twin))
             for a, key in (("left", layout.left_wrist_key), ("right", layout.right_wrist_key)):
                 frames[key][rows] = out.images[a]
             for a, key in (("left", layout.left_depth_key), ("right", layout.right_depth_key)):
@@ -403,4 +432,5 @@ class DCodaTransform:
                         **{a: {"T": rel.camera_perturbation[a][t]} for a in arms},
                     }
                 )
-        return AugmentedEpisode(frames=frames, tasks=list(ep.tasks), replaced_frames=replaced, info=rel.summary())
+        info = {**rel.summary(), "replace_phase": int(twin_perturb_config(perturb, twin).replace_phase)}
+        return AugmentedEpisode(frames=frames, tasks=list(ep.tasks), replaced_frames=replaced, info=info)

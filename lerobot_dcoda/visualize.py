@@ -94,7 +94,8 @@ def visualize(repo_id: str, root: str | None, output_dir: str, max_episodes: int
                 {"left": a_ep.left_rgb, "right": a_ep.right_rgb},
                 twin["replaced_frames"],
             )
-            path = out / f"pairs_episode_{s:04d}.png"
+            j = int(twin.get("twin", 0))  # an episode's further twins get sheets of their own
+            path = out / (f"pairs_episode_{s:04d}.png" if j == 0 else f"pairs_episode_{s:04d}_twin{j:02d}.png")
             cv2.imwrite(str(path), sheet[..., ::-1])
             written.append(path)
     if twins:

@@ -257,3 +257,68 @@ def test_scene_motion_modes_are_checked(tmp_path, capsys):
     assert "--scene-motion must be one of" in capsys.readouterr().err
     assert main([*args, "--scene-motion", "kinematic"]) == 1
     assert "no wrist depth" in capsys.readouterr().err
+
+
+def test_twins_of_an_episode_replace_other_states_and_twin_0_is_the_single_run(lift_ball_dataset, augmented, tmp_path):
+    """--num-twins 3: twin j replaces the states of phase j mod k with perturbations of its own (IK-consistent
+    like any twin); twin 0 is exactly the twin a one-twin run makes, so more twins never change the first."""
+    cfg1, single, _ = augmented
+    out = tmp_path / "twins"
+    cfg = AugmentConfig(
+        repo_id=lift_ball_dataset.repo_id,
+        root=lift_ball_dataset.root,
+        output_root=str(out),
+        synthesizer="warp",
+        episodes=[0],
+        augmented_only=True,
+        num_twins=3,
+    )
+    result, stats = DCodaTransform(cfg).run()
+    assert result.num_augmented_episodes == 3 and result.num_original_episodes == 0
+    prov = json.loads((out / "meta" / "dcoda.json").read_text())
+    assert prov["counts"]["twins_per_episode"] == 3 and prov["config"]["augment"]["num_twins"] == 3
+    twins = prov["episodes"]
+    layout = [(e["source_episode"], e["twin"], e["info"]["replace_phase"]) for e in twins]
+    assert layout == [(0, 0, 0), (0, 1, 1), (0, 2, 2)]
+    ref_prov = json.loads((Path(single.root) / "meta" / "dcoda.json").read_text())
+    ref_twin = next(e for e in ref_prov["episodes"] if e["augmented"] and e["source_episode"] == 0)
+    assert twins[0]["replaced_frames"] == ref_twin["replaced_frames"]
+
+    src = LeRobotDataset(lift_ball_dataset.repo_id, root=lift_ball_dataset.root, video_backend="pyav")
+    ref = LeRobotDataset(single.repo_id, root=single.root, video_backend="pyav")
+    ds = LeRobotDataset("x", root=out, video_backend="pyav")
+    n = src.meta.episodes[0]["length"]
+
+    def states(d, ep):
+        a = d.meta.episodes[ep]["dataset_from_index"]
+        return np.asarray(d.hf_dataset["observation.state"][a : a + n])
+
+    np.testing.assert_array_equal(states(ds, 0), states(ref, ref_twin["episode_index"]))
+    kin = BimanualKinematics(profile_for_robot_type(src.meta.robot_type))
+    orig = states(src, 0)
+    for e in twins[1:]:
+        rows = [r["frame_index"] for r in e["replaced_frames"]]
+        assert rows and all(t % cfg.k == e["twin"] for t in rows)
+        st = states(ds, e["episode_index"])
+        kept = np.setdiff1d(np.arange(n), rows)
+        np.testing.assert_array_equal(st[kept], orig[kept])
+        assert np.abs(st[rows] - orig[rows]).max(axis=1).min() > 1e-4  # every replaced state moved
+        r = e["replaced_frames"][len(rows) // 2]
+        t = r["frame_index"]
+        poses = kin.poses(st[t][None].astype(np.float64), ("camera",))
+        for arm in ("left", "right"):
+            c_src = np.asarray(src[t][f"sim.camera_pose.{arm}_wrist"], np.float64).reshape(4, 4)
+            pos, rot = pose_error(poses[arm]["camera"][0], c_src @ np.asarray(r[arm]["T"]))
+            assert pos < 2e-3 and rot < 2e-2, (e["twin"], t, arm, pos, rot)
+    assert stats["augmented"] == sum(len(e["replaced_frames"]) for e in twins)
+
+
+def test_twin_seeds_keep_twin_0_and_differ_per_twin():
+    from lerobot_dcoda.perturb.sampling import frame_rng
+    from lerobot_dcoda.transform import synthesis_noise_seed
+
+    assert synthesis_noise_seed(3, 7, 0) == 3 * 100003 + 7  # the single-twin rule, unchanged
+    seeds = {synthesis_noise_seed(3, 7, j) for j in range(4)} | {synthesis_noise_seed(3, 8, j) for j in range(4)}
+    assert len(seeds) == 8
+    assert frame_rng(1, 2, 3).random() == np.random.default_rng([1, 2, 3]).random()
+    assert frame_rng(1, 2, 3, twin=1).random() != frame_rng(1, 2, 3).random()

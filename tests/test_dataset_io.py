@@ -144,14 +144,15 @@ def tree_hash(root: Path) -> str:
     return h.hexdigest()
 
 
-def every_sixth_state(episode: EpisodeData) -> AugmentedEpisode:
-    """The test augmentation: copy the episode, replace every 6th (finite) state by 0..D-1, images untouched."""
+def every_sixth_state(episode: EpisodeData, twin_index: int = 0) -> AugmentedEpisode:
+    """The test augmentation: copy the episode, replace every 6th (finite) state by 0..D-1 (+ the twin index),
+    starting at frame ``twin_index`` (as augment's twins shift their phase), images untouched."""
     twin = AugmentedEpisode.copy_of(episode, info={"synthesizer": "identity", "seed": episode.episode_index})
     dim = twin.frames[episode.layout.state_key].shape[1]
-    for t in range(0, len(episode), REPLACEMENT_STEP):
+    for t in range(twin_index % REPLACEMENT_STEP, len(episode), REPLACEMENT_STEP):
         if t in episode.nonfinite_frames:
             continue
-        twin.frames[episode.layout.state_key][t] = np.arange(dim, dtype=np.float32)
+        twin.frames[episode.layout.state_key][t] = np.arange(dim, dtype=np.float32) + twin_index
         twin.replaced_frames.append(
             {
                 "frame_index": t,
@@ -509,14 +510,14 @@ def test_depth_stored_as_images_reads_back_in_metres(tmp_path):
 def test_skipped_episodes_and_malformed_twins(biso_ds, tmp_path):
     src = open_source("local/biso_small", biso_ds)
 
-    def only_first(ep: EpisodeData) -> AugmentedEpisode | None:
+    def only_first(ep: EpisodeData, twin: int) -> AugmentedEpisode | None:
         return every_sixth_state(ep) if ep.episode_index == 0 else None
 
     res = write_augmented(src, tmp_path / "out", "local/biso_skip", only_first, progress=False)
     assert (res.num_original_episodes, res.num_augmented_episodes, res.skipped_source_episodes) == (2, 1, [1])
     assert read_provenance(tmp_path / "out")["skipped_source_episodes"] == [1]
 
-    def broken(ep: EpisodeData) -> AugmentedEpisode:
+    def broken(ep: EpisodeData, twin: int) -> AugmentedEpisode:
         twin = every_sixth_state(ep)
         del twin.frames["observation.images.top"]
         return twin
@@ -524,6 +525,72 @@ def test_skipped_episodes_and_malformed_twins(biso_ds, tmp_path):
     with pytest.raises(ValueError, match=r"missing \['observation.images.top'\]"):
         write_augmented(src, tmp_path / "bad", "local/biso_bad", broken, progress=False)
     assert not (tmp_path / "bad").exists()
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_several_twins_per_episode_in_run_order_and_resumable(biso_ds, tmp_path):
+    """num_twins=3: every source episode's twins follow each other (episode-major, so contiguous shards
+    concatenate in run order), each twin is its own callback result, a skipped twin is listed without
+    dropping its episode, and a run interrupted between twins of one episode resumes to the same dataset."""
+    src = open_source("local/biso_small", biso_ds)
+    calls: list[tuple[int, int]] = []
+
+    def aug(ep: EpisodeData, twin: int) -> AugmentedEpisode | None:
+        calls.append((ep.episode_index, twin))
+        return None if (ep.episode_index, twin) == (1, 1) else every_sixth_state(ep, twin)
+
+    ref = tmp_path / "ref"
+    res = write_augmented(src, ref, "local/biso_twins", aug, num_twins=3, config=CFG, model=MODEL, progress=False)
+    assert calls == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]
+    assert (res.num_original_episodes, res.num_augmented_episodes, res.skipped_source_episodes) == (2, 5, [])
+    prov = read_provenance(ref)
+    assert prov["counts"]["twins_per_episode"] == 3
+    assert prov["skipped"] == [{"source_episode": 1, "twin": 1, "reason": "augment callback returned None"}]
+    twins = [(e["source_episode"], e["twin"]) for e in prov["episodes"] if e["augmented"]]
+    assert twins == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 2)]
+    out = open_source("local/biso_twins", ref)
+    assert out.meta.total_episodes == 7
+    for e in prov["episodes"][2:]:
+        twin_ep, orig = out.read_episode(e["episode_index"]), src.read_episode(e["source_episode"])
+        rows = [r["frame_index"] for r in e["replaced_frames"]]
+        assert rows and all(t % REPLACEMENT_STEP == e["twin"] for t in rows)  # each twin its own phase
+        own = np.tile(np.arange(orig.state.shape[1]) + e["twin"], (len(rows), 1))  # this twin's own frames
+        np.testing.assert_array_equal(twin_ep.state[rows], own)
+        kept = np.setdiff1d(np.arange(len(orig)), rows)
+        np.testing.assert_array_equal(twin_ep.state[kept], orig.state[kept])  # NaN rows included (equal_nan)
+
+    # Interrupted after the second twin of episode 0, resumed: the same provenance and episodes as one run.
+    part = tmp_path / "part"
+
+    def stop(source_episode: int, n_done: int) -> None:
+        if n_done == 2:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        write_augmented(
+            src,
+            part,
+            "local/biso_twins",
+            aug,
+            num_twins=3,
+            config=CFG,
+            model=MODEL,
+            progress=False,
+            on_episode_done=stop,
+        )
+    assert sorted(p.name for p in (staging_dir(part) / "episodes").iterdir()) == ["000000", "000000_twin01"]
+    with pytest.raises(ResumeMismatchError, match="num_twins"):
+        write_augmented(src, part, "local/biso_twins", aug, num_twins=2, config=CFG, model=MODEL, resume=True)
+    calls.clear()
+    res = write_augmented(src, part, "local/biso_twins", aug, num_twins=3, config=CFG, model=MODEL, resume=True)
+    assert res.resumed_episodes == 2 and calls == [(0, 2), (1, 0), (1, 1), (1, 2)]
+    assert read_provenance(part) == read_provenance(ref)
+    resumed = open_source("local/biso_twins", part)
+    for i in range(7):
+        np.testing.assert_array_equal(resumed.read_episode(i).state, out.read_episode(i).state)
 
 
 def test_existing_output_is_refused_unless_resume_or_overwrite(biso_ds, tmp_path):

@@ -537,6 +537,7 @@ def test_every_variants_augment_flags_parse_into_a_valid_config():
     # what the ledger records of a variant: its changes in augment's own spelling
     assert configs.VARIANTS["dcoda_k2"].augment_flags == ("--k", "2")
     assert configs.VARIANTS["dmd_renoise"].augment_flags == ("--synthesis-seed", "1")
+    assert parse(AugmentConfig, [*base, *configs.VARIANTS["dmd_t3"].flags], prog="augment").num_twins == 3
 
 
 def test_every_committed_cell_of_a_named_config_is_still_current():

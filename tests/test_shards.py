@@ -162,3 +162,30 @@ def test_run_control_flags_are_not_part_of_the_recorded_config():
     """--resume / --num-shards say how a run is carried out: a resumed or sharded run must fingerprint alike."""
     plain = recorded_config(AugmentConfig(repo_id="a/b"))
     assert recorded_config(AugmentConfig(repo_id="a/b", resume=True, num_shards=4, shard_index=3)) == plain
+
+
+def test_shards_of_a_several_twin_run_merge_to_the_single_run(lift_ball_dataset, tmp_path):
+    """--num-twins 2 with shards: each shard makes its episodes' twins in run order, the merge equals one run."""
+    src = ["--repo-id", lift_ball_dataset.repo_id, "--root", lift_ball_dataset.root]
+    common = ["--synthesizer", SYNTH, "--num-twins", "2", "--augmented-only"]
+    single = tmp_path / "single"
+    assert main(["augment", *src, *common, "--output-repo-id", OUT_ID, "--output-root", str(single)]) == 0
+    shards = [tmp_path / f"shard{i}" for i in range(2)]
+    for i, out in enumerate(shards):
+        shard = ["--num-shards", "2", "--shard-index", str(i)]
+        assert main(["augment", *src, *common, "--output-root", str(out), *shard]) == 0
+    merged = tmp_path / "merged"
+    args = ["merge-shards", *src, "--shards", str(shards[0]), str(shards[1]), "--augmented-only"]
+    assert main([*args, "--output-repo-id", OUT_ID, "--output-root", str(merged)]) == 0
+    pa, pb = read_provenance(single), read_provenance(merged)
+    assert [(e["source_episode"], e["twin"]) for e in pb["episodes"]] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    pb.pop("merged_from_shards")
+    for p in (pa, pb):
+        p["config"]["augment"].pop("output_root")
+        p.pop("fingerprint")
+    assert pb == pa
+    a = LeRobotDataset(OUT_ID, root=single, video_backend="pyav")
+    b = LeRobotDataset(OUT_ID, root=merged, video_backend="pyav")
+    assert a.meta.total_episodes == b.meta.total_episodes == 4
+    for col in ("observation.state", "action", "episode_index", "frame_index"):
+        np.testing.assert_array_equal(np.asarray(b.hf_dataset[col]), np.asarray(a.hf_dataset[col]), err_msg=col)

@@ -18,7 +18,7 @@ ISSUE_METHODS = ("none", "dcoda", "dmd", "identity", "warp", "oracle", "more_dat
 METHODS = (
     *ISSUE_METHODS,
     *("dcoda_paper_rot", "identity_small", "identity_nomove", "duplicate"),  # diagnostics: VARIANTS, Task.duplicate
-    *("dmd_renoise", "dmd_reseed", "dcoda_k2", "dmd_k2"),
+    *("dmd_renoise", "dmd_reseed", "dcoda_k2", "dmd_k2", "dcoda_t3", "dmd_t3"),
 )
 SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # Augmentation variants: method -> Variant (a synthesizer, what it changes of augment). dcoda_paper_rot: the
@@ -39,7 +39,10 @@ SYNTHESIZERS = ("dcoda", "dmd", "identity", "warp", "oracle")
 # cell of it how far such a change moves success. dmd_reseed redraws the perturbations too (--seed 1).
 # dcoda_k2 / dmd_k2: every 2nd state replaced instead of every 6th (the paper found k insensitive): 3x the
 # frames on which the two synthesizers' sets differ, to see whether a bigger difference in the data separates
-# them.
+# them. dcoda_t3 / dmd_t3: three twins of every demo (augment --num-twins 3: twin j replaces the states of
+# phase j mod k, each with perturbations and sampling noise of its own) at the config's k: the paper's
+# per-twin structure kept, 3x the augmented frames, and an average over three draws of each synthesizer's
+# noise instead of one, which is what a single twin's synthesizer comparison is lost in.
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +76,8 @@ VARIANTS: dict[str, Variant] = {
     "dmd_reseed": Variant("dmd", seed=1),
     "dcoda_k2": Variant("dcoda", k=2),
     "dmd_k2": Variant("dmd", k=2),
+    "dcoda_t3": Variant("dcoda", flags=("--num-twins", "3")),
+    "dmd_t3": Variant("dmd", flags=("--num-twins", "3")),
 }
 
 

@@ -16,9 +16,10 @@ def main(argv: list[str]) -> None:
     result, stats = DCodaTransform(cfg).run()
     sec = time.perf_counter() - t0
     sel = stats["augmented"] + stats["infeasible"] + stats["skipped_invalid"]
+    per = f" ({cfg.num_twins} twins per source episode)" if cfg.num_twins > 1 else ""
     print(
         f"augmented {cfg.repo_id} -> {result.repo_id} at {result.root}\n"
-        f"  episodes: {result.num_original_episodes} original + {result.num_augmented_episodes} augmented; "
+        f"  episodes: {result.num_original_episodes} original + {result.num_augmented_episodes} augmented{per}; "
         f"replaced states {stats['augmented']}/{sel} selected (k={cfg.k}); infeasible kept original "
         f"{stats['infeasible']}; NaN / out-of-limit frames kept original {stats['skipped_invalid']}; "
         f"contact-rich share {stats['contact_frames'] / max(stats['frames'], 1):.0%}; {sec:.0f} s"

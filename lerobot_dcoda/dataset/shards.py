@@ -36,6 +36,7 @@ from .writer import (
     _provenance,
     _result,
     read_provenance,
+    run_fingerprint,
     staging_dir,
     to_plain,
     write_json,
@@ -188,27 +189,22 @@ def merge_shards(
         augmented_only=augmented_only,
     )
     config["augment"] = augment
+    num_twins = int(first["counts"].get("twins_per_episode", 1))
     # The fingerprint a single run with these arguments computes (see write_augmented).
-    fingerprint = to_plain(
-        {
-            "repo_id": repo_id,
-            "source": source.describe(),
-            "episodes": selected,
-            "augmented_only": augmented_only,
-            "layout": source.layout.to_dict(),
-            "config": config,
-            "model": first["model"],
-        }
-    )
+    fingerprint = run_fingerprint(source, repo_id, augmented_only, config, first["model"], num_twins)
     if fingerprint["layout"] != first["layout"]:
         raise ShardMismatchError("the source's detected layout differs from the shards'; open it with their overrides")
-    records: dict[int, dict[str, Any]] = {}
+    records: dict[tuple[int, int], dict[str, Any]] = {}
     for _, prov in shards:
         for ep in prov["episodes"]:
             if ep.get("augmented"):
-                records[int(ep["source_episode"])] = {k: v for k, v in ep.items() if k != "episode_index"}
-        for ep in prov["skipped_source_episodes"]:
-            records[int(ep)] = {"source_episode": int(ep), "augmented": False}
+                key = (int(ep["source_episode"]), int(ep.get("twin", 0)))
+                records[key] = {k: v for k, v in ep.items() if k != "episode_index"}
+        # a shard written before twins existed lists only whole skipped episodes (one twin each)
+        skipped = prov.get("skipped") or [{"source_episode": e, "twin": 0} for e in prov["skipped_source_episodes"]]
+        for rec in skipped:
+            key = (int(rec["source_episode"]), int(rec["twin"]))
+            records[key] = {"source_episode": key[0], "twin": key[1], "augmented": False, "reason": rec.get("reason")}
 
     stage = staging_dir(out_root)
     shutil.rmtree(stage, ignore_errors=True)  # merging is derived work: nothing in a stale stage is worth keeping
@@ -219,7 +215,7 @@ def merge_shards(
         src_file = source.root / "meta" / name
         if src_file.is_file():
             shutil.copy2(src_file, final_dir / "meta" / name)
-    provenance = _provenance(source, fingerprint, _digest(fingerprint), records, augmented_only)
+    provenance = _provenance(source, fingerprint, _digest(fingerprint), records, augmented_only, num_twins)
     provenance["merged_from_shards"] = [
         {
             "index": prov["config"]["shard"]["index"],

@@ -2,15 +2,16 @@
 
 Design, and why:
 
-* **Per-episode callback.** :func:`write_augmented` streams source episodes through
-  ``augment_episode(EpisodeData) -> AugmentedEpisode | None``; the augment stage (synthesis,
+* **Per-twin callback.** :func:`write_augmented` streams source episodes through
+  ``augment_episode(EpisodeData, twin) -> AugmentedEpisode | None``, once per twin (``num_twins`` augmented
+  copies of every source episode, one episode's twins after another); the augment stage (synthesis,
   perturbation, relabelling) plugs in there and never touches files.
 * **Originals are copied, not re-encoded.** The output is assembled with LeRobot's own
   ``aggregate_datasets`` from the untouched source plus the augmented twins, so original episodes
   keep their exact bytes (videos are stream-copied), features / names / fps / robot_type stay the
   source's, and the stats are LeRobot's aggregate of per-episode stats it computed itself.
 * **Crash-safe staging.** Each augmented twin is written as a small finished LeRobot dataset in a
-  hidden sibling directory (``.<name>.dcoda-partial/episodes/<ep>``), made visible by one atomic
+  hidden sibling directory (``.<name>.dcoda-partial/episodes/<ep>[_twinNN]``), made visible by one atomic
   rename once complete. An interrupted run (even ``kill -9``) leaves only whole episodes behind, so
   ``resume`` continues from the last complete one and ends with the same bytes as an uninterrupted
   run. The final dataset is assembled aside and renamed into place only when complete.
@@ -80,7 +81,11 @@ class AugmentedEpisode:
 
 @dataclass
 class WriteResult:
-    """What :func:`write_augmented` produced."""
+    """What :func:`write_augmented` produced.
+
+    ``skipped_source_episodes``: the source episodes that got no twin at all (with ``num_twins`` > 1 a single
+    skipped twin is listed in the provenance's ``skipped`` only).
+    """
 
     root: Path
     repo_id: str
@@ -127,6 +132,12 @@ def write_json(path: Path, data: Any) -> None:
 
 def _digest(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def twin_name(episode: int, twin: int) -> str:
+    """The staging name of one twin: twin 0 keeps the single-twin name, so a run's first twins are the same files
+    whatever ``num_twins`` (and a partial run started before twins existed resumes)."""
+    return f"{episode:06d}" if twin == 0 else f"{episode:06d}_twin{twin:02d}"
 
 
 def read_provenance(root: str | Path) -> dict[str, Any]:
@@ -327,8 +338,9 @@ def write_augmented(
     source: SourceDataset,
     out_root: str | Path,
     repo_id: str,
-    augment_episode: Callable[[EpisodeData], AugmentedEpisode | None],
+    augment_episode: Callable[[EpisodeData, int], AugmentedEpisode | None],
     *,
+    num_twins: int = 1,
     config: Mapping[str, Any] | None = None,
     model: Mapping[str, Any] | None = None,
     augmented_only: bool = False,
@@ -345,17 +357,20 @@ def write_augmented(
             ``episode_indices`` are the episodes to augment, in output order.
         out_root: output dataset directory; must not exist unless ``resume`` or ``overwrite``.
         repo_id: the output's repo id.
-        augment_episode: called once per source episode; returns its twin, or None to add no twin
-            (e.g. nothing feasible). It must be deterministic given the episode (derive RNG seeds from
-            ``episode.episode_index``), which is what makes a resumed run identical to an uninterrupted one.
+        augment_episode: called as ``(episode, twin)`` for ``twin`` in ``range(num_twins)`` of every source
+            episode; returns that twin, or None to add no twin (e.g. nothing feasible). It must be
+            deterministic given the episode and twin (derive RNG seeds from ``episode.episode_index`` and
+            ``twin``), which is what makes a resumed run identical to an uninterrupted one.
+        num_twins: augmented copies of each source episode, written episode by episode
+            (episode 0's twins, then episode 1's, ...) so that contiguous shards concatenate in run order.
         config: the full augmentation config, stored in the provenance and part of the resume check.
         model: model identity, e.g. ``{"id": "bundled", "sha256": "..."}``; same treatment as ``config``.
         augmented_only: write only the twins (default: all source episodes, then the twins).
         resume: continue an interrupted run (or return at once if ``out_root`` is already complete).
         overwrite: replace an existing ``out_root`` (only once the new dataset is complete).
         copy_meta: side files of the source's ``meta/`` to copy over when present.
-        on_episode_done: called as ``(source_episode, n_done)`` after each twin is committed; for
-            progress reporting and for tests that interrupt a run.
+        on_episode_done: called as ``(source_episode, n_done)`` after each twin is committed (``n_done``
+            counts twins); for progress reporting and for tests that interrupt a run.
 
     Returns:
         a :class:`WriteResult` (counts and the provenance written to ``meta/dcoda.json``).
@@ -365,17 +380,9 @@ def write_augmented(
     _check_paths(source, out_root)
     if resume and overwrite:
         raise ValueError("resume and overwrite exclude each other: resume continues a run, overwrite starts afresh.")
-    fingerprint = to_plain(
-        {
-            "repo_id": repo_id,
-            "source": source.describe(),
-            "episodes": source.episode_indices,
-            "augmented_only": augmented_only,
-            "layout": source.layout.to_dict(),
-            "config": dict(config or {}),
-            "model": dict(model or {}),
-        }
-    )
+    if num_twins < 1:
+        raise ValueError(f"num_twins must be >= 1 (augmented copies per source episode), got {num_twins}")
+    fingerprint = run_fingerprint(source, repo_id, augmented_only, config, model, num_twins)
     digest = _digest(fingerprint)
     stage = staging_dir(out_root)
 
@@ -428,58 +435,63 @@ def write_augmented(
         write_json(state_file, {"fingerprint": digest, "parts": {k: _digest(v) for k, v in fingerprint.items()}})
 
     encoders = _encoders(source)
-    records: dict[int, dict[str, Any]] = {}
-    resumed = 0
-    todo: list[int] = []
-    for ep in source.episode_indices:
-        done_dir, skipped = episodes_dir / f"{ep:06d}", episodes_dir / f"{ep:06d}.skipped.json"
+    units = [(ep, j) for ep in source.episode_indices for j in range(num_twins)]
+    records: dict[tuple[int, int], dict[str, Any]] = {}
+    todo: dict[int, list[int]] = {}  # source episode -> its twins still to make (one decode per episode)
+    for ep, j in units:
+        name = twin_name(ep, j)
+        done_dir, skipped = episodes_dir / name, episodes_dir / f"{name}.skipped.json"
         if done_dir.is_dir() and (done_dir / _EPISODE_PROVENANCE).is_file():
-            records[ep] = json.loads((done_dir / _EPISODE_PROVENANCE).read_text())
-            resumed += 1
+            records[ep, j] = json.loads((done_dir / _EPISODE_PROVENANCE).read_text())
         elif skipped.is_file():
-            records[ep] = json.loads(skipped.read_text())
-            resumed += 1
+            records[ep, j] = json.loads(skipped.read_text())
         else:
-            shutil.rmtree(episodes_dir / f"{ep:06d}.partial", ignore_errors=True)
-            todo.append(ep)
+            shutil.rmtree(episodes_dir / f"{name}.partial", ignore_errors=True)
+            todo.setdefault(ep, []).append(j)
+    resumed = len(records)
     if resumed:
-        logger.info("Resuming: %d episode(s) already done, %d to go.", resumed, len(todo))
+        logger.info("Resuming: %d twin(s) already done, %d to go.", resumed, len(units) - resumed)
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(source.episode_indices), initial=resumed, desc="augment", unit="ep", disable=not progress)
+    unit = "ep" if num_twins == 1 else "twin"
+    bar = tqdm(total=len(units), initial=resumed, desc="augment", unit=unit, disable=not progress)
     frames_done, t_loop = 0, time.perf_counter()
     try:
-        for ep in todo:
+        for ep, twins_todo in todo.items():
             episode = source.read_episode(ep)
-            twin = augment_episode(episode)
-            if twin is None:
-                rec = {"source_episode": ep, "augmented": False, "reason": "augment callback returned None"}
-                write_json(episodes_dir / f"{ep:06d}.skipped.json", rec)
-            else:
-                partial = episodes_dir / f"{ep:06d}.partial"
-                _write_twin(source, twin, partial, repo_id, encoders)
-                rec = to_plain(
-                    {
-                        "source_episode": ep,
-                        "augmented": True,
-                        "length": len(twin),
-                        "replaced_frames": twin.replaced_frames,
-                        "info": twin.info,
-                    }
-                )
-                write_json(partial / _EPISODE_PROVENANCE, rec)
-                os.replace(partial, episodes_dir / f"{ep:06d}")  # the commit point of this episode
-            records[ep] = rec
-            frames_done += len(episode)
-            bar.update(1)
-            bar.set_postfix(frames_per_s=f"{frames_done / max(time.perf_counter() - t_loop, 1e-9):.1f}")
-            if on_episode_done is not None:
-                on_episode_done(ep, len(records))
+            for j in twins_todo:
+                name = twin_name(ep, j)
+                twin = augment_episode(episode, j)
+                if twin is None:
+                    rec = {"source_episode": ep, "twin": j, "augmented": False}
+                    rec["reason"] = "augment callback returned None"
+                    write_json(episodes_dir / f"{name}.skipped.json", rec)
+                else:
+                    partial = episodes_dir / f"{name}.partial"
+                    _write_twin(source, twin, partial, repo_id, encoders)
+                    rec = to_plain(
+                        {
+                            "source_episode": ep,
+                            "twin": j,
+                            "augmented": True,
+                            "length": len(twin),
+                            "replaced_frames": twin.replaced_frames,
+                            "info": twin.info,
+                        }
+                    )
+                    write_json(partial / _EPISODE_PROVENANCE, rec)
+                    os.replace(partial, episodes_dir / name)  # the commit point of this twin
+                records[ep, j] = rec
+                frames_done += len(episode)
+                bar.update(1)
+                bar.set_postfix(frames_per_s=f"{frames_done / max(time.perf_counter() - t_loop, 1e-9):.1f}")
+                if on_episode_done is not None:
+                    on_episode_done(ep, len(records))
     finally:
         bar.close()
 
-    twins = [episodes_dir / f"{ep:06d}" for ep in source.episode_indices if records[ep].get("augmented")]
+    twins = [episodes_dir / twin_name(ep, j) for ep, j in units if records[ep, j].get("augmented")]
     final_dir = stage / "final"
     shutil.rmtree(final_dir, ignore_errors=True)  # a crash during assembly leaves only derivable files
     _assemble(source, twins, final_dir, repo_id, augmented_only, encoders[2])
@@ -488,7 +500,7 @@ def write_augmented(
         src_file = source.root / "meta" / name
         if src_file.is_file():
             shutil.copy2(src_file, final_dir / "meta" / name)
-    provenance = _provenance(source, fingerprint, digest, records, augmented_only)
+    provenance = _provenance(source, fingerprint, digest, records, augmented_only, num_twins)
     write_json(final_dir / PROVENANCE, provenance)
 
     replaced = stage / "replaced"
@@ -508,14 +520,46 @@ def write_augmented(
     return result
 
 
+def run_fingerprint(
+    source: SourceDataset,
+    repo_id: str,
+    augmented_only: bool,
+    config: Mapping[str, Any] | None,
+    model: Mapping[str, Any] | None,
+    num_twins: int = 1,
+) -> dict[str, Any]:
+    """What a run computes from: equal fingerprints, equal bytes (the resume check; merge-shards rebuilds it).
+
+    ``num_twins`` enters only when it is not 1, so that every single-twin run keeps the fingerprint it had
+    before twins existed (a finished dataset stays "complete" for ``--resume``).
+    """
+    parts = {
+        "repo_id": repo_id,
+        "source": source.describe(),
+        "episodes": source.episode_indices,
+        "augmented_only": augmented_only,
+        "layout": source.layout.to_dict(),
+        "config": dict(config or {}),
+        "model": dict(model or {}),
+    }
+    if num_twins != 1:
+        parts["num_twins"] = num_twins
+    return to_plain(parts)
+
+
 def _provenance(
     source: SourceDataset,
     fingerprint: dict[str, Any],
     digest: str,
-    records: dict[int, dict[str, Any]],
+    records: Mapping[tuple[int, int], dict[str, Any]],
     augmented_only: bool,
+    num_twins: int = 1,
 ) -> dict[str, Any]:
-    """The ``meta/dcoda.json`` document: inputs, counts, and per output episode where it came from."""
+    """The ``meta/dcoda.json`` document: inputs, counts, and per output episode where it came from.
+
+    ``records`` maps (source episode, twin) to that twin's record; output episodes follow the run order
+    (originals, then each source episode's twins in twin order).
+    """
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -527,12 +571,17 @@ def _provenance(
         episodes = [
             {"episode_index": i, "augmented": False, "source_episode": i} for i in range(source.meta.total_episodes)
         ]
-    skipped = []
+    skipped, skipped_twins = [], []
     for ep in source.episode_indices:
-        rec = records[ep]
-        if rec.get("augmented"):
-            episodes.append({"episode_index": len(episodes), **rec})
-        else:
+        made = 0
+        for j in range(num_twins):
+            rec = records[ep, j]
+            if rec.get("augmented"):
+                episodes.append({"episode_index": len(episodes), **rec, "twin": j})
+                made += 1
+            else:
+                skipped_twins.append({"source_episode": ep, "twin": j, "reason": rec.get("reason")})
+        if not made:
             skipped.append(ep)
     twins = [e for e in episodes if e["augmented"]]
     return {
@@ -549,8 +598,10 @@ def _provenance(
             "original_episodes": len(episodes) - len(twins),
             "augmented_episodes": len(twins),
             "replaced_frames": sum(len(e["replaced_frames"]) for e in twins),
+            "twins_per_episode": num_twins,
         },
         "skipped_source_episodes": skipped,
+        "skipped": skipped_twins,
         "episodes": episodes,
     }
 

@@ -94,12 +94,14 @@ def relabel_episode(
     episode_index: int = 0,
     action_mode: str | None = None,
     sampler: PerturbationSampler | None = None,
+    twin: int = 0,
 ) -> RelabelResult:
     """Sample perturbations for every k-th frame, relabel them by IK, and swap the feasible ones in.
 
     ``state``/``action``: ``(N, state_dim)`` / ``(N, action_dim)`` of one episode; ``contact``: per-frame
     (or per-frame-and-arm) contact flags from the contact decomposition. Seeding is per frame
-    (``cfg.seed``, ``episode_index``, frame index), so reruns and any processing order agree.
+    (``cfg.seed``, ``episode_index``, frame index, and ``twin`` when > 0: the episode's other augmented copies),
+    so reruns and any processing order agree.
     """
     cfg = cfg or PerturbConfig()
     cfg.validate()
@@ -134,7 +136,7 @@ def relabel_episode(
     t_all = {arm: np.tile(np.eye(4), (n, 1, 1)) for arm in arms}
     ok = np.zeros(n, dtype=bool)
     for t in rows:
-        p = sampler.sample(s[t], bool(contact_rows[t]), frame_rng(cfg.seed, episode_index, t))
+        p = sampler.sample(s[t], bool(contact_rows[t]), frame_rng(cfg.seed, episode_index, t, twin))
         perts[int(t)] = p
         if not p.feasible:
             reason[t] = p.reason

@@ -59,9 +59,14 @@ class Perturbation:
     seconds: float = 0.0
 
 
-def frame_rng(seed: int, episode: int, frame: int) -> np.random.Generator:
-    """The random stream of one frame: reproducible and independent of processing order or batching."""
-    return np.random.default_rng([int(seed), int(episode), int(frame)])
+def frame_rng(seed: int, episode: int, frame: int, twin: int = 0) -> np.random.Generator:
+    """The random stream of one frame: reproducible and independent of processing order or batching.
+
+    Twin 0 keeps the three-number key it had before an episode could have several twins, so every single-twin
+    dataset draws the same perturbations; twin j > 0 adds itself to the key (a stream of its own).
+    """
+    key = [int(seed), int(episode), int(frame)] + ([int(twin)] if twin else [])
+    return np.random.default_rng(key)
 
 
 class _ContactRichProblem:
