@@ -530,8 +530,9 @@ def run_fingerprint(
 ) -> dict[str, Any]:
     """What a run computes from: equal fingerprints, equal bytes (the resume check; merge-shards rebuilds it).
 
-    ``num_twins`` enters only when it is not 1, so that every single-twin run keeps the fingerprint it had
-    before twins existed (a finished dataset stays "complete" for ``--resume``).
+    ``num_twins`` enters only when it is not 1, so that a single-twin write keeps the fingerprint it had before
+    twins existed. (``augment`` records its whole config, which now names ``num_twins``: a dataset it finished
+    before then reads as "made with other inputs" to ``--resume``; it is complete as it is.)
     """
     parts = {
         "repo_id": repo_id,
