@@ -359,9 +359,8 @@ class DCodaTransform:
             cache.clear()  # one episode at a time: its twins are made one after another
             cache[ep.episode_index] = run.contact.detect(_contact_inputs(ep, float(source.fps))).per_arm
         flags = cache[ep.episode_index]
-        rel = relabel_episode(
-            kin, state, action, flags, twin_perturb_config(perturb, twin), episode_index=ep.episode_index, twin=twin
-        )
+        twin_cfg = twin_perturb_config(perturb, twin)
+        rel = relabel_episode(kin, state, action, flags, twin_cfg, episode_index=ep.episode_index, twin=twin)
         rows = np.flatnonzero(rel.augmented & ~bad)
         stats["frames"] += n
         stats["contact_frames"] += int(rel.contact.sum())
@@ -432,5 +431,5 @@ class DCodaTransform:
                         **{a: {"T": rel.camera_perturbation[a][t]} for a in arms},
                     }
                 )
-        info = {**rel.summary(), "replace_phase": int(twin_perturb_config(perturb, twin).replace_phase)}
+        info = {**rel.summary(), "replace_phase": int(twin_cfg.replace_phase)}
         return AugmentedEpisode(frames=frames, tasks=list(ep.tasks), replaced_frames=replaced, info=info)
