@@ -8,6 +8,7 @@ Python API (``DCodaTransform(cfg)(...)``) both call :meth:`DCodaTransform.run`.
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -16,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from .configs import AugmentConfig
+
+logger = logging.getLogger(__name__)
 
 
 def _intrinsics_matrix(value: Any, width: int, height: int) -> np.ndarray:
@@ -137,6 +140,17 @@ class DCodaTransform:
             raise ValueError(f"--k must be >= 1 (replace every k-th state), got {cfg.k}")
         if cfg.num_twins < 1:
             raise ValueError(f"--num-twins must be >= 1 (augmented twins per source episode), got {cfg.num_twins}")
+        if cfg.num_twins > cfg.k:
+            # Allowed (new perturbations of the same states are still new data), but a user asking for more
+            # twins than phases most likely expected every twin to cover states no other twin touches.
+            logger.warning(
+                "--num-twins %d > --k %d: twins j and j-%d replace the same states (with perturbations and noise "
+                "of their own); --num-twins %d already covers every state once",
+                cfg.num_twins,
+                cfg.k,
+                cfg.k,
+                cfg.k,
+            )
         from .synthesis.masks import GRIPPER_MASK_MODES
 
         if cfg.gripper_masks not in GRIPPER_MASK_MODES:

@@ -322,3 +322,17 @@ def test_twin_seeds_keep_twin_0_and_differ_per_twin():
     assert len(seeds) == 8
     assert frame_rng(1, 2, 3).random() == np.random.default_rng([1, 2, 3]).random()
     assert frame_rng(1, 2, 3, twin=1).random() != frame_rng(1, 2, 3).random()
+
+
+def test_more_twins_than_phases_warns_and_names_the_repeat(tmp_path, caplog):
+    import logging
+
+    from lerobot_dcoda.configs import AugmentConfig
+    from lerobot_dcoda.transform import DCodaTransform
+
+    with caplog.at_level(logging.WARNING, logger="lerobot_dcoda.transform"):
+        DCodaTransform(AugmentConfig(output_root=str(tmp_path / "a"), k=2, num_twins=2))
+    assert not caplog.records  # k twins: every state once, nothing repeats
+    with caplog.at_level(logging.WARNING, logger="lerobot_dcoda.transform"):
+        DCodaTransform(AugmentConfig(output_root=str(tmp_path / "b"), k=2, num_twins=3))
+    assert len(caplog.records) == 1 and "--num-twins 3 > --k 2" in caplog.records[0].getMessage()
