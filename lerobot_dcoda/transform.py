@@ -144,11 +144,9 @@ class DCodaTransform:
             # Allowed (new perturbations of the same states are still new data), but a user asking for more
             # twins than phases most likely expected every twin to cover states no other twin touches.
             logger.warning(
-                "--num-twins %d > --k %d: twins j and j-%d replace the same states (with perturbations and noise "
-                "of their own); --num-twins %d already covers every state once",
+                "--num-twins %d > --k %d: twins beyond the k-th replace states an earlier twin already replaced "
+                "(with perturbations and noise of their own); --num-twins k covers every state once",
                 cfg.num_twins,
-                cfg.k,
-                cfg.k,
                 cfg.k,
             )
         from .synthesis.masks import GRIPPER_MASK_MODES
