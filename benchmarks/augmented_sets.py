@@ -30,6 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import table, write_result  # noqa: E402
+from _downstream.runner import content_digests  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -86,6 +87,9 @@ def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
         for cam in cameras
     }
     out: dict = {"source": str(source), "cameras": cameras, "source_adjacent_mad": adjacent, "sets": {}, "between": {}}
+    # The bytes measured, digested as the downstream harness digests a built folder: a rerun of this script on
+    # sets rebuilt elsewhere says by a compare whether they are the very same sets, before any figure is read.
+    out["source_digests"] = content_digests(source)
     # (twin episode, frame) and its (source episode, frame), split by whether the state was replaced
     replaced: dict[str, list[tuple[int, int]]] = {}
     copied: dict[str, list[tuple[int, int]]] = {}
@@ -103,6 +107,7 @@ def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
         n_rep = len(rep)
         stats = {"frames": sum(len(e["state"]) for e in eps.values()), "twin_frames": len(rep + cop)}
         stats["replaced_frames"] = n_rep
+        stats["digests"] = {"pixels": content_digests(sets[name][0]), "provenance": content_digests(sets[name][1])}
         for cam in cameras:
             mine, theirs = _stack(eps, rep + cop, cam), _stack(src, sources[name], cam)
             stats[cam] = {

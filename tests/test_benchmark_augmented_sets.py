@@ -12,6 +12,11 @@ from lerobot_dcoda.transform import DCodaTransform
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 import augmented_sets  # noqa: E402
+from _downstream.runner import content_digests  # noqa: E402
+
+
+def _digest_of(root: Path) -> str:
+    return content_digests(root)["data_sha256"]
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +63,10 @@ def test_a_set_against_itself_differs_nowhere_and_mismatched_sets_are_refused(tw
     res = augmented_sets.measure(source, {"a": (roots["warp"], roots["warp"]), "b": (roots["warp"], roots["warp"])})
     for c in res["between"]["a|b"].values():
         assert c["replaced_mad"] == 0 and c["frames_differing"] == 0 and c["replaced_psnr"] is None
+    # the digests name the bytes measured: one folder twice gives one digest, the source and another set not
+    assert res["sets"]["a"]["digests"] == res["sets"]["b"]["digests"]
+    warp_data = res["sets"]["a"]["digests"]["pixels"]["data_sha256"]
+    assert warp_data not in (res["source_digests"]["data_sha256"], _digest_of(roots["identity"]))
     other = tmp_path / "ep1"
     cfg = AugmentConfig(
         repo_id=lift_ball_dataset.repo_id,
