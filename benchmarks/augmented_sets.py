@@ -107,7 +107,9 @@ def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
         n_rep = len(rep)
         stats = {"frames": sum(len(e["state"]) for e in eps.values()), "twin_frames": len(rep + cop)}
         stats["replaced_frames"] = n_rep
-        stats["digests"] = {"pixels": content_digests(sets[name][0]), "provenance": content_digests(sets[name][1])}
+        pix, prov = sets[name]
+        pix_digests = content_digests(pix)  # --sets reads pixels and provenance from one folder: hash it once
+        stats["digests"] = {"pixels": pix_digests, "provenance": pix_digests if prov == pix else content_digests(prov)}
         for cam in cameras:
             mine, theirs = _stack(eps, rep + cop, cam), _stack(src, sources[name], cam)
             stats[cam] = {

@@ -15,10 +15,6 @@ import augmented_sets  # noqa: E402
 from _downstream.runner import content_digests  # noqa: E402
 
 
-def _digest_of(root: Path) -> str:
-    return content_digests(root)["data_sha256"]
-
-
 @pytest.fixture(scope="module")
 def two_sets(lift_ball_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("sets")
@@ -66,7 +62,7 @@ def test_a_set_against_itself_differs_nowhere_and_mismatched_sets_are_refused(tw
     # the digests name the bytes measured: one folder twice gives one digest, the source and another set not
     assert res["sets"]["a"]["digests"] == res["sets"]["b"]["digests"]
     warp_data = res["sets"]["a"]["digests"]["pixels"]["data_sha256"]
-    assert warp_data not in (res["source_digests"]["data_sha256"], _digest_of(roots["identity"]))
+    assert warp_data not in (res["source_digests"]["data_sha256"], content_digests(roots["identity"])["data_sha256"])
     other = tmp_path / "ep1"
     cfg = AugmentConfig(
         repo_id=lift_ball_dataset.repo_id,
