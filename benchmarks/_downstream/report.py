@@ -229,7 +229,10 @@ def plot(cfg: BenchConfig, success: dict, path: Path) -> None:
     from matplotlib.patches import Patch
 
     width = 0.8 / max(1, len(cfg.methods))
-    colors = plt.get_cmap("tab10").colors
+    # tab20's dark half is tab10 exactly, so up to 10 methods keep their colours; the variants past 10
+    # (dcoda_t3, dmd_t3, ...) take the light half instead of repeating none's and dcoda's colours.
+    tab20 = plt.get_cmap("tab20").colors
+    colors = tab20[0::2] + tab20[1::2]
     fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(cfg.tasks) * len(cfg.methods) / 3), 4.2))
     for j, m in enumerate(cfg.methods):
         xs, ys, es = [], [], []
