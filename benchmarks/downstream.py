@@ -50,8 +50,9 @@ shared steps), ``cells`` (train, select, evaluate one cell) and ``report``.
 Writes benchmarks/results/downstream.json (``success``: task -> method -> per-seed success rates in [0, 1] of the
 finished cells, ``success_seeds`` the matching seeds, ``missing`` the unfinished cells, ``cells`` the per-cell
 details, ``vs_none`` each method's gap to ``none`` paired by training seed with its noise, ``target`` the
-issue's target on those gaps, ``config``, machine info) and benchmarks/results/downstream.png (bar chart, mean ±
-std over seeds).
+issue's target on those gaps, ``config``, machine info), benchmarks/results/downstream.png (bar chart, mean ±
+std over seeds) and benchmarks/results/downstream.md (the same summary as a page: per-seed cells with the chosen
+and last checkpoints, validation curves, paired gaps, the target; the docs cite it instead of copying numbers).
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ from _common import RESULTS, table  # noqa: E402
 from _downstream.cells import derived_source, finished, run_cell  # noqa: E402
 from _downstream.configs import CONFIGS, ISSUE_METHODS, METHODS, REPO, BenchConfig  # noqa: E402
 from _downstream.datasets import Task  # noqa: E402
+from _downstream.markdown import markdown  # noqa: E402
 from _downstream.report import report, widened  # noqa: E402
 from _downstream.runner import log  # noqa: E402
 
@@ -167,6 +169,18 @@ UNMEASURED = ("device", "eval_batch_size", "save_freq", "augment_workers", "num_
 EVAL_ONLY = ("eval_episodes", "eval_policy")
 
 
+def run_name(cfg: BenchConfig) -> str:
+    """The config's name, or for a command line that changes what it measures, the name plus its overrides."""
+    if not cfg.cli_overrides:
+        return cfg.name
+    slug = re.sub(r"[^A-Za-z0-9=.,_-]+", "", ",".join(cfg.cli_overrides))
+    if len(slug) > 60:  # JSON overrides: keep the name short and still one per set of overrides
+        import hashlib
+
+        slug = f"{slug[:50]}-{hashlib.sha256(slug.encode()).hexdigest()[:8]}"
+    return f"{cfg.name}+{slug}"
+
+
 def default_paths(cfg: BenchConfig, args: argparse.Namespace) -> tuple[Path, Path, Path | None, Path]:
     """Work dir, summary JSON, chart and ledger of a run: the named config's unless told otherwise.
 
@@ -176,14 +190,7 @@ def default_paths(cfg: BenchConfig, args: argparse.Namespace) -> tuple[Path, Pat
     and its training the cached checkpoints. An evaluation-only change keeps the config's work dir, whose
     trained cells it re-evaluates.
     """
-    name = cfg.name
-    if cfg.cli_overrides:
-        slug = re.sub(r"[^A-Za-z0-9=.,_-]+", "", ",".join(cfg.cli_overrides))
-        if len(slug) > 60:  # JSON overrides: keep the name short and still one per set of overrides
-            import hashlib
-
-            slug = f"{slug[:50]}-{hashlib.sha256(slug.encode()).hexdigest()[:8]}"
-        name = f"{cfg.name}+{slug}"
+    name = run_name(cfg)
     eval_only = all(c.partition("=")[0] in EVAL_ONLY for c in cfg.cli_overrides)
     work_name = (cfg.work_name or cfg.name) if eval_only else name
     work = Path(args.work_dir or REPO / "outputs" / "downstream" / work_name).resolve()
@@ -250,6 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--work-dir", help="default: outputs/downstream/<config> (cpu64te: cpu64's)")
     p.add_argument("--results", help="the JSON summary (default: benchmarks/results/downstream[_<config>].json)")
     p.add_argument("--plot", help="the bar chart ('' for none; default: beside the default results)")
+    p.add_argument("--markdown", help="the summary as a Markdown page ('' for none; default: beside --results)")
     p.add_argument(
         "--ledger", help="committed per-cell results (default: <results stem>_cells/<config>/ beside --results)"
     )
@@ -263,6 +271,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--keep-going", action="store_true", help="a failing cell is logged and skipped, not fatal")
     return p
+
+
+def summarise(cfg: BenchConfig, work: Path, results: Path, plot_path: Path | None, ledger: Path, args) -> None:
+    """The table, JSON, chart and Markdown page of every cell the ledger holds for this run."""
+    payload = report(widened(cfg, ledger), work, results, plot_path, ledger)
+    page = Path(args.markdown) if args.markdown else (results.with_suffix(".md") if args.markdown is None else None)
+    if page is not None:
+        page.write_text(markdown(payload, run_name(cfg)))
+        print(f"wrote {page}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -291,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
         return 0
     if args.report_only:  # every cell the ledger holds for this config, as at the end of a run
-        report(widened(cfg, ledger), work, results, plot_path, ledger)
+        summarise(cfg, work, results, plot_path, ledger, args)
         return 0
 
     work.mkdir(parents=True, exist_ok=True)
@@ -327,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
                 f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s{chosen})"
             )
-        report(widened(cfg, ledger), work, results, plot_path, ledger)
+        summarise(cfg, work, results, plot_path, ledger, args)
         for f in failures:
             print(f"failed: {f}")
         return 1 if failures else 0

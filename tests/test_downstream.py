@@ -685,3 +685,53 @@ def test_a_run_that_overrides_settings_keeps_off_the_configs_committed_results()
     with pytest.raises(SystemExit, match="--task-demos takes a JSON object"):
         paths("--task-demos", "[30]")
     assert paths("--config", "cpu64te")[0] == "cpu64"  # a config sharing another's work dir still does
+
+
+def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
+    """The Markdown page written beside the JSON: per-seed chosen / last checkpoints, validation curves, the
+    paired gaps per seed and their mean, the issue's target, and what is not done, all from the ledger (the
+    docs cite this page instead of copying numbers by hand)."""
+    ds = _load()
+    configs = _part("configs")
+    cells = _part("cells")
+    ledger, task = tmp_path / "cells" / "cpu64val", "coordinated_lift_tray"
+    cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
+    measured = {  # method, seed: test rate, chosen step, last checkpoint's rate
+        ("none", 0): (0.26, 500, 0.38),
+        ("dcoda", 0): (0.40, 2500, 0.30),
+        ("dmd", 0): (0.52, 3000, 0.52),
+        ("none", 1): (0.28, 2000, 0.28),
+        ("dcoda", 1): (0.46, 2000, 0.28),
+    }
+    for (method, seed), (rate, step, last) in measured.items():
+        f = cells.ledger_file(ledger, task, method, seed)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        curve = {str(s): 0.05 * (s // 500) for s in range(500, 3001, 500)}
+        res = {"settings": configs.cell_settings(cfg, task, method, seed), "success_rate": rate, "n_episodes": 50}
+        res["selection"] = {"step": step, "val_success": curve, "last": {"step": 3000, "success_rate": last}}
+        f.write_text(json.dumps(res))
+    results = tmp_path / "d.json"
+    args = ["--config", "cpu64val", "--work-dir", str(tmp_path / "w"), "--results", str(results), "--plot", ""]
+    assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
+    page = results.with_suffix(".md").read_text()
+    rows: dict[str, str] = {}  # each table's first column -> its first row (the success table's, for a task)
+    for line in page.splitlines():
+        if line.startswith("| "):
+            rows.setdefault(line.split(" | ")[0].lstrip("| "), line)
+    seed0 = next(r for r in page.splitlines() if r.startswith("| 0 | **"))
+    # chosen step with the last checkpoint where validation chose another; dcoda - none, dcoda - dmd per seed
+    assert seed0.split(" | ")[1:4] == [
+        "**26** (step 500; last 38)",
+        "**40** (step 2500; last 30)",
+        "**52** (step 3000)",
+    ]
+    assert seed0.rstrip(" |").split(" | ")[-2:] == ["+14", "−12"]
+    assert "| 1 | 5 / 10 / 15 / 20 / 25 / 30 |" in page  # a validation curve, in step order
+    assert rows[task].split(" | ")[1:3] == ["27.0 ± 1.0 (2)", "43.0 ± 3.0 (2)"]
+    data = json.loads(results.read_text())
+    gap = data["vs_none"][task]["dcoda"]
+    assert f"+{gap['mean']:.1f} ± {gap['se_seeds']:.1f} (2)" in page and gap["mean"] == pytest.approx(16.0)
+    assert "dcoda − none **+16.0**, dcoda − dmd **−12.0** points: **not met** (not every task done)" in page
+    assert f"{task} / dmd seeds 1, 2" in page and "Not run in this config: identity" in page
+    assert "identity" not in rows["task"]  # no column for a method without a cell
+    assert ds.main([*args, "--ledger", str(ledger), "--report-only", "--markdown", ""]) == 0

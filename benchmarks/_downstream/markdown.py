@@ -1,0 +1,189 @@
+"""The downstream summary as a Markdown page, written beside its JSON by every report.
+
+The docs and the README used to copy the per-seed numbers by hand, in up to six places per config, and each new
+seed meant editing all of them (a stale copy was found in review). Everything they quoted is derivable from the
+summary JSON, so this page is generated from it alone; the prose cites the page and keeps only the reading.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+from .report import paired
+
+
+def _signed(x: float, digits: int = 1) -> str:
+    return f"{x:+.{digits}f}".replace("-", "−")
+
+
+def _pct(rate: float) -> str:
+    return f"{100 * rate:.0f}"
+
+
+def _row(cells: list) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def _table(header: list[str], rows: list[list]) -> list[str]:
+    return [_row(header), _row(["---"] * len(header)), *(_row(r) for r in rows)]
+
+
+def _gap(v: dict | None) -> str:
+    if v is None:
+        return "—"
+    se = "" if v["se_seeds"] is None else f" ± {v['se_seeds']:.1f}"
+    return f"{_signed(v['mean'])}{se} ({len(v['seeds'])})"
+
+
+def comparisons(methods: list[str]) -> list[tuple[str, str]]:
+    """(method, base) pairs the page reports: every method against ``none``, and each ``dcoda`` variant against
+    its ``dmd`` twin (``dcoda_t3`` with ``dmd_t3``): the issue's two halves, also for the variants."""
+    pairs = [(m, "none") for m in methods if m != "none"] if "none" in methods else []
+    for m in methods:
+        if m.startswith("dcoda") and (twin := "dmd" + m[len("dcoda") :]) in methods:
+            pairs.append((m, twin))
+    return pairs
+
+
+def cell_text(cell: dict) -> str:
+    """A cell's test success, with the checkpoint validation chose and the run's last one where they differ."""
+    text = f"**{_pct(cell['success_rate'])}**"
+    sel = cell.get("selection", {})
+    notes = []
+    if "step" in sel:
+        notes.append(f"step {sel['step']}")
+        last = sel.get("last")
+        if last is not None and last["step"] != sel["step"]:
+            notes.append(f"last {_pct(last['success_rate'])}")
+    if cell.get("derived_from"):
+        notes.append("†")
+    return text + (f" ({'; '.join(notes)})" if notes else "")
+
+
+def markdown(payload: dict, name: str) -> str:
+    cfg, episodes = payload["config"], payload["config"]["eval_episodes"]
+    success, seeds_of = payload["success"], payload["success_seeds"]
+    cells = {(c["task"], c["method"], c["seed"]): c for c in payload["cells"]}
+    # columns for what was measured: a config's ledger holds a few of the many methods it could run
+    methods = [m for m in payload["methods"] if any(m == cm for _, cm, _ in cells)]
+    tasks = [t for t in payload["tasks"] if any(t == ct for ct, _, _ in cells)]
+    pairs = comparisons(methods)
+    per_seed_pairs = [(m, b) for m, b in pairs if m.startswith("dcoda")]  # the issue's two gaps, and variants'
+
+    gaps = {base: paired(success, seeds_of, episodes, base=base) for base in {b for _, b in pairs}}
+    lines = [
+        f"# Downstream benchmark: `{name}` (generated)",
+        "",
+        f"Written by `benchmarks/downstream.py` (run `{name}`) from its ledger `{_rel(payload['ledger'])}`; "
+        "do not edit by hand: `--report-only` with the same flags rewrites it. Success is % of "
+        f"{episodes} test episodes (seeds from {cfg['eval_seed']}).",
+        "",
+        f"ACT: {cfg['steps']} steps, batch {cfg['batch_size']}, {cfg['policy_image_size'] or cfg['image_size']} px, "
+        f"policy {cfg['policy']}; {cfg['demos']} demos per task"
+        + (f" ({', '.join(f'{t}: {n}' for t, n in cfg['task_demos'].items())})" if cfg.get("task_demos") else "")
+        + "."
+        + (
+            f" Checkpoint protocol: every {cfg['save_freq']}-step checkpoint on {cfg['val_episodes']} validation "
+            f"episodes (seeds from {cfg['val_seed']}), the best on the test episodes."
+            if cfg.get("val_episodes")
+            else ""
+        ),
+        "",
+        "Reduced vs the paper: " + ("; ".join(cfg["reduced_vs_paper"]) or "nothing") + ".",
+        "",
+        "## Success % (mean ± SD over the seeds done; (k) = seeds done)",
+        "",
+    ]
+    rows = []
+    for task in tasks:
+        row = [task]
+        for m in methods:
+            rates = success.get(task, {}).get(m, [])
+            sd = f" ± {100 * statistics.pstdev(rates):.1f}" if len(rates) > 1 else ""
+            row.append(f"{100 * statistics.fmean(rates):.1f}{sd} ({len(rates)})" if rates else "—")
+        rows.append(row)
+    means = []
+    for m in methods:
+        per_task = [statistics.fmean(success[t][m]) for t in tasks if success.get(t, {}).get(m)]
+        star = "" if len(per_task) == len(tasks) else "*"  # * = over the tasks this method has cells on
+        means.append(f"{100 * statistics.fmean(per_task):.1f}{star}" if per_task else "—")
+    rows.append(["mean over tasks" + ("" if len(tasks) == len(payload["tasks"]) else " run")] + means)
+    lines += _table(["task", *methods], rows)
+
+    goal = payload["target"]
+    lines += ["", "## The issue's target (dcoda ≥ none + 10 points and ≥ dmd, mean over tasks)", ""]
+    if goal.get("tasks"):
+        verdict = "**met**" if goal["met"] else "**not met**"
+        partial = "" if goal["complete"] else " (not every task done)"
+        lines.append(
+            f"Over {', '.join(goal['tasks'])}: dcoda − none **{_signed(goal['dcoda_minus_none'])}**, "
+            f"dcoda − dmd **{_signed(goal['dcoda_minus_dmd'])}** points: {verdict}{partial}."
+        )
+    else:
+        lines.append("No task has dcoda, none and dmd cells on a shared seed yet.")
+    if pairs:
+        lines += [
+            "",
+            "## Gaps paired by training seed (points: mean ± se over seeds (seeds))",
+            "",
+            "Cells of one seed share the ACT seed and the evaluation episodes; the binomial noise of one "
+            f"{episodes}-episode cell alone is up to ±{100 * (0.25 / episodes) ** 0.5:.1f} points.",
+            "",
+        ]
+        header = ["task", *(f"{m} − {b}" for m, b in pairs)]
+        lines += _table(header, [[t, *(_gap(gaps[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks])
+
+    for task in tasks:
+        seeds = sorted({s for (t, _, s) in cells if t == task})
+        if not seeds:
+            continue
+        lines += ["", f"## {task}: per seed", ""]
+        rows = []
+        for s in seeds:
+            row = [s, *(cell_text(cells[(task, m, s)]) if (task, m, s) in cells else "—" for m in methods)]
+            for m, b in per_seed_pairs:
+                v = gaps[b].get(task, {}).get(m)
+                row.append(_signed(v["diff"][v["seeds"].index(s)], 0) if v and s in v["seeds"] else "—")
+            rows.append(row)
+        lines += _table(["seed", *methods, *(f"{m} − {b}" for m, b in per_seed_pairs)], rows)
+        notes = []
+        if any("step" in c.get("selection", {}) for (t, _, _), c in cells.items() if t == task):
+            notes.append("step = the checkpoint chosen on validation; last = the same run's last checkpoint on the "
+                         "test episodes, where validation chose another")  # fmt: skip
+        if any(c.get("derived_from") for (t, _, _), c in cells.items() if t == task):
+            notes.append("† = the last checkpoint of another config's run (the same training run, see `derived_from`)")
+        if notes:
+            lines += ["", "; ".join(notes) + "."]
+        curves = {
+            (m, s): c["selection"]["val_success"]
+            for (t, m, s), c in cells.items()
+            if t == task and c.get("selection", {}).get("val_success")
+        }
+        if curves:
+            steps = sorted({int(k) for v in curves.values() for k in v})
+            lines += ["", f"Validation success % at steps {' / '.join(map(str, steps))}:", ""]
+            rows = [
+                [s, *(" / ".join(_pct(curves[(m, s)][str(k)]) if str(k) in curves[(m, s)] else "—" for k in steps)
+                      if (m, s) in curves else "—" for m in methods)]
+                for s in seeds
+            ]  # fmt: skip
+            lines += _table(["seed", *methods], rows)
+    missing: dict[tuple[str, str], list[int]] = {}
+    for c in payload.get("missing", []):
+        if c["task"] in tasks and c["method"] in methods:
+            missing.setdefault((c["task"], c["method"]), []).append(c["seed"])
+    if missing:
+        todo = "; ".join(
+            f"{t} / {m} seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}" for (t, m), seeds in missing.items()
+        )
+        lines += ["", f"Not done yet: {todo}."]
+    unrun = [m for m in payload["methods"] if m not in methods] + [t for t in payload["tasks"] if t not in tasks]
+    if unrun:
+        lines += ["", f"Not run in this config: {', '.join(unrun)}."]
+    return "\n".join(lines) + "\n"
+
+
+def _rel(path: str) -> str:
+    """The ledger's path from the repository root where it lies inside it (a page should not name a home dir)."""
+    marker = "benchmarks/results/"
+    return path[path.index(marker) :] if marker in path else path
