@@ -734,4 +734,7 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     assert "dcoda − none **+16.0**, dcoda − dmd **−12.0** points: **not met** (not every task done)" in page
     assert f"{task} / dmd seeds 1, 2" in page and "Not run in this config: identity" in page
     assert "identity" not in rows["task"]  # no column for a method without a cell
+    # what the choice bought over the last checkpoint: only runs where it chose another (not dmd's seed 0)
+    assert "| none | 2 of 2 | −6.0 ± 6.0 | 0 / 1 |" in page and "| dcoda | 2 of 2 | +14.0 ± 4.0 | 2 / 0 |" in page
+    assert "| dmd | " not in page.split("What the checkpoint choice bought")[1]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only", "--markdown", ""]) == 0

@@ -168,6 +168,7 @@ def markdown(payload: dict, name: str) -> str:
                 for s in seeds
             ]  # fmt: skip
             lines += _table(["seed", *methods], rows)
+    lines += choice_gains(cells, methods)
     missing: dict[tuple[str, str], list[int]] = {}
     for c in payload.get("missing", []):
         if c["task"] in tasks and c["method"] in methods:
@@ -181,6 +182,30 @@ def markdown(payload: dict, name: str) -> str:
     if unrun:
         lines += ["", f"Not run in this config: {', '.join(unrun)}."]
     return "\n".join(lines) + "\n"
+
+
+def choice_gains(cells: dict, methods: list[str]) -> list[str]:
+    """What choosing the checkpoint on validation bought over the run's last one, per method, on the test
+    episodes: the cells where the two differ (a method whose runs are noisier across checkpoints gains more from
+    the choice, and a method it hurts loses ground in the comparison)."""
+    per: dict[str, list[float]] = {}
+    for (_, m, _), c in cells.items():
+        sel = c.get("selection", {})
+        last = sel.get("last")
+        if last is not None and last["step"] != sel.get("step"):
+            per.setdefault(m, []).append(100 * (c["success_rate"] - last["success_rate"]))
+    if not per:
+        return []
+    rows = []
+    for m in (m for m in methods if m in per):
+        d = per[m]
+        se = f" ± {statistics.stdev(d) / len(d) ** 0.5:.1f}" if len(d) > 1 else ""
+        n_runs = sum(1 for (_, cm, _), c in cells.items() if cm == m and "last" in c.get("selection", {}))
+        better, worse = sum(x > 0 for x in d), sum(x < 0 for x in d)
+        rows.append([m, f"{len(d)} of {n_runs}", f"{_signed(statistics.fmean(d))}{se}", f"{better} / {worse}"])
+    head = ["method", "runs where validation chose another", "chosen − last (points, ± se)", "better / worse"]
+    intro = "## What the checkpoint choice bought (test success, chosen checkpoint − the same run's last)"
+    return ["", intro, "", *_table(head, rows)]
 
 
 def _rel(path: str) -> str:
