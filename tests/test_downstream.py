@@ -300,6 +300,9 @@ def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
     narrow = ds.make_config(ds.build_parser().parse_args(["--tasks", "coordinated_lift_ball", "--methods", "none"]))
     cfg = report.widened(narrow, ledger)
     assert cfg.tasks == ["coordinated_lift_ball", "coordinated_lift_tray"]
+    # a run started for the config's second task still reports the tasks in the config's order
+    narrow = ds.make_config(ds.build_parser().parse_args(["--tasks", "coordinated_lift_tray", "--methods", "none"]))
+    assert report.widened(narrow, ledger).tasks == ["coordinated_lift_ball", "coordinated_lift_tray"]
     assert cfg.methods == ["none", "dcoda", "duplicate"] and cfg.seeds == [0, 1, 2, 3]
     results = tmp_path / "downstream.json"
     # the run itself: its one cell is in the ledger, so nothing trains; the summary holds all three

@@ -11,7 +11,7 @@ from pathlib import Path
 from _common import table, write_result
 
 from .cells import derived_source, finished, from_selection_run
-from .configs import CHUNK, METHODS, PAPER, BenchConfig
+from .configs import CHUNK, CONFIGS, METHODS, PAPER, BenchConfig
 from .runner import DONE
 
 
@@ -129,6 +129,10 @@ def widened(cfg: BenchConfig, ledger: Path) -> BenchConfig:
             tasks += [task] if task not in tasks else []
             methods += [method] if method not in methods else []
             seeds += [int(seed)] if int(seed) not in seeds else []
+    # the named config's task order, whichever task this run was started for (the page and chart read the same)
+    canon = CONFIGS[cfg.name].tasks if cfg.name in CONFIGS else []
+    first = list(tasks)
+    tasks = sorted(first, key=lambda t: (canon.index(t) if t in canon else len(canon), first.index(t)))
     return dataclasses.replace(cfg, tasks=tasks, methods=[m for m in METHODS if m in methods], seeds=sorted(seeds))
 
 
