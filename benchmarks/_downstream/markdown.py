@@ -61,6 +61,8 @@ def cell_text(cell: dict) -> str:
 
 
 def markdown(payload: dict, name: str) -> str:
+    """The page of one run (``name``: the config, or config+overrides) from its summary ``payload`` alone, so
+    that the page can never say something the JSON does not: only methods and tasks with a cell get a column."""
     cfg, episodes = payload["config"], payload["config"]["eval_episodes"]
     success, seeds_of = payload["success"], payload["success_seeds"]
     cells = {(c["task"], c["method"], c["seed"]): c for c in payload["cells"]}
