@@ -493,25 +493,33 @@ def test_a_fine_tunes_fingerprint_is_its_parameters_not_its_files(tmp_path):
 
 def test_a_built_folders_marker_holds_digests_of_its_bytes(tmp_path):
     """Two builds of the same bytes get the same digests (so two sittings' cells can be told to have trained on
-    identical data); a changed frame changes both; a change only in meta/ (float-summed stats) leaves
-    ``data_sha256`` alone. The digests are no parameters: the second build with other bytes is still reused."""
+    identical data); a changed frame changes all three; a change only in meta/ (float-summed stats) leaves
+    ``data_sha256`` alone, and one only in a parquet file's schema metadata (the datasets library's cache
+    fingerprint, which depends on the build's folder) leaves ``frames_sha256`` alone. The digests are no
+    parameters: the second build with other bytes is still reused."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     runner = _part("runner")
 
-    def build(name: str, frame: bytes, stats: str):
+    def build(name: str, frame: list[float], stats: str, fingerprint: str = "e729"):
         def fill(tmp: Path) -> None:
             (tmp / "data").mkdir(parents=True)
             (tmp / "meta").mkdir()
-            (tmp / "data" / "chunk.parquet").write_bytes(frame)
+            table = pa.table({"action": frame}).replace_schema_metadata({"huggingface": fingerprint})
+            pq.write_table(table, tmp / "data" / "chunk.parquet")
             (tmp / "meta" / "stats.json").write_text(stats)
 
         return runner.done_marker(runner.build_step(tmp_path / name, {"p": 1}, fill, name))
 
-    a = build("a", b"frame", '{"mean": 0.1}')
-    assert build("b", b"frame", '{"mean": 0.1}') | {"seconds": 0} == a | {"seconds": 0}
-    other_meta = build("c", b"frame", '{"mean": 0.10000001}')
+    a = build("a", [0.5, 1.0], '{"mean": 0.1}')
+    assert build("b", [0.5, 1.0], '{"mean": 0.1}') | {"seconds": 0} == a | {"seconds": 0}
+    other_meta = build("c", [0.5, 1.0], '{"mean": 0.10000001}')
     assert other_meta["data_sha256"] == a["data_sha256"] and other_meta["content_sha256"] != a["content_sha256"]
-    other_frame = build("d", b"frame2", '{"mean": 0.1}')
-    assert other_frame["data_sha256"] != a["data_sha256"] and other_frame["content_sha256"] != a["content_sha256"]
+    elsewhere = build("e", [0.5, 1.0], '{"mean": 0.1}', fingerprint="400a")
+    assert elsewhere["data_sha256"] != a["data_sha256"] and elsewhere["frames_sha256"] == a["frames_sha256"]
+    other_frame = build("d", [0.5, 2.0], '{"mean": 0.1}')
+    assert all(other_frame[k] != a[k] for k in ("content_sha256", "data_sha256", "frames_sha256"))
     runner.build_step(tmp_path / "a", {"p": 1}, lambda tmp: pytest.fail("rebuilt"), "a")  # reused by its params
 
 

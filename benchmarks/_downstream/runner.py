@@ -67,16 +67,31 @@ def done_marker(path: Path) -> dict | None:
     return json.loads(f.read_text()) if f.is_file() else None
 
 
+def _table_digest(path: Path) -> str:
+    """A parquet file by its columns alone. Why: the datasets library writes a cache ``fingerprint`` into each
+    file's schema metadata that depends on where the set was built, so the same frames built in two work dirs
+    (``cpu64val`` and a probe of it) differ in bytes though every column is equal."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path).replace_schema_metadata(None)
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table)
+    return hashlib.sha256(sink.getvalue().to_pybytes()).hexdigest()
+
+
 def content_digests(root: Path) -> dict:
-    """What a built folder holds, byte for byte: ``content_sha256`` over every file, ``data_sha256`` over all
-    but ``meta/`` (the float-summed statistics there may differ in the last bits when the same frames are
-    assembled in another order).
+    """What a built folder holds: ``content_sha256`` over every file's bytes, ``data_sha256`` over all but
+    ``meta/`` (the float-summed statistics there may differ in the last bits when the same frames are
+    assembled in another order), and ``frames_sha256`` like ``data_sha256`` with each parquet file taken by its
+    columns (``_table_digest``): equal for the same frames wherever they were built.
 
     Kept beside the parameters, never compared with them: a rebuild on another host or day is reused by its
     parameters, and the digest in a cell's ledger entry tells afterwards whether two sittings' cells trained on
     the very same bytes (the same settings rerun elsewhere has given other policies; was it the data?).
     """
-    every, data = hashlib.sha256(), hashlib.sha256()
+    every, data, frames = hashlib.sha256(), hashlib.sha256(), hashlib.sha256()
     for f in sorted(p for p in root.rglob("*") if p.is_file() and p.name != DONE):
         rel = f.relative_to(root).as_posix()
         h = hashlib.sha256()
@@ -87,7 +102,10 @@ def content_digests(root: Path) -> dict:
         every.update(line)
         if not rel.startswith("meta/"):
             data.update(line)
-    return {"content_sha256": every.hexdigest()[:16], "data_sha256": data.hexdigest()[:16]}
+            content = _table_digest(f) if f.suffix == ".parquet" else h.hexdigest()
+            frames.update(f"{rel} {content}\n".encode())
+    digests = {"content_sha256": every, "data_sha256": data, "frames_sha256": frames}
+    return {k: v.hexdigest()[:16] for k, v in digests.items()}
 
 
 def build_step(path: Path, params: dict, build, what: str) -> Path:
