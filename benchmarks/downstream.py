@@ -181,8 +181,19 @@ def run_name(cfg: BenchConfig) -> str:
     return f"{cfg.name}+{slug}"
 
 
-def default_paths(cfg: BenchConfig, args: argparse.Namespace) -> tuple[Path, Path, Path | None, Path]:
-    """Work dir, summary JSON, chart and ledger of a run: the named config's unless told otherwise.
+@dataclasses.dataclass(frozen=True)
+class RunPaths:
+    """Where one run reads and writes: its work dir, and its summary in three forms beside the cells' ledger."""
+
+    work: Path
+    results: Path
+    plot: Path | None
+    ledger: Path
+    page: Path | None
+
+
+def default_paths(cfg: BenchConfig, args: argparse.Namespace) -> RunPaths:
+    """Work dir, summary JSON, chart, Markdown page and ledger of a run: the named config's unless told otherwise.
 
     A run whose command line changes what the config measures (``--steps 3000``, ``--demos 30`` ...) gets a
     name of its own (``cpu64+steps=3000``) for all of them. Under the config's own names, its cells would
@@ -202,7 +213,8 @@ def default_paths(cfg: BenchConfig, args: argparse.Namespace) -> tuple[Path, Pat
     ledger = Path(args.ledger) if args.ledger else results.parent / f"{results.stem}_cells" / cfg.name
     if not args.ledger and not args.results:  # every config's cells in one committed ledger, by config name
         ledger = RESULTS / "downstream_cells" / name
-    return work, results, plot_path, ledger
+    page = Path(args.markdown) if args.markdown else (results.with_suffix(".md") if args.markdown is None else None)
+    return RunPaths(work, results, plot_path, ledger, page)
 
 
 def order(cfg: BenchConfig) -> list[tuple[str, str, int]]:
@@ -273,19 +285,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def summarise(cfg: BenchConfig, work: Path, results: Path, plot_path: Path | None, ledger: Path, args) -> None:
+def summarise(cfg: BenchConfig, paths: RunPaths) -> None:
     """The table, JSON, chart and Markdown page of every cell the ledger holds for this run."""
-    payload = report(widened(cfg, ledger), work, results, plot_path, ledger)
-    page = Path(args.markdown) if args.markdown else (results.with_suffix(".md") if args.markdown is None else None)
-    if page is not None:
-        page.write_text(markdown(payload, run_name(cfg)))
-        print(f"wrote {page}")
+    payload = report(widened(cfg, paths.ledger), paths.work, paths.results, paths.plot, paths.ledger)
+    if paths.page is not None:
+        paths.page.write_text(markdown(payload, run_name(cfg)))
+        print(f"wrote {paths.page}")
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cfg = make_config(args)
-    work, results, plot_path, ledger = default_paths(cfg, args)
+    paths = default_paths(cfg, args)
+    work, ledger = paths.work, paths.ledger
     if cfg.cli_overrides:
         log(f"settings overridden ({', '.join(cfg.cli_overrides)}): work dir {work}, ledger {ledger}")
     tasks = {t: Task(cfg, work, t) for t in cfg.tasks}
@@ -308,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
         print("reduced vs the paper: " + ("; ".join(cfg.reduced_vs_paper) or "nothing"))
         return 0
     if args.report_only:  # every cell the ledger holds for this config, as at the end of a run
-        summarise(cfg, work, results, plot_path, ledger, args)
+        summarise(cfg, paths)
         return 0
 
     work.mkdir(parents=True, exist_ok=True)
@@ -344,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"cell {t} / {m} / seed {s}: success {100 * res['success_rate']:.1f}% "
                 f"(train {res['train_seconds']:.0f} s, eval {res['eval_seconds']:.0f} s{chosen})"
             )
-        summarise(cfg, work, results, plot_path, ledger, args)
+        summarise(cfg, paths)
         for f in failures:
             print(f"failed: {f}")
         return 1 if failures else 0

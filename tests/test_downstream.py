@@ -670,8 +670,9 @@ def test_a_run_that_overrides_settings_keeps_off_the_configs_committed_results()
 
     def paths(*argv: str):
         args = parse(["--config", "cpu64", *argv])
-        work, results, _, ledger = ds.default_paths(ds.make_config(args), args)
-        return work.name, results.name, ledger.name
+        run = ds.default_paths(ds.make_config(args), args)
+        assert run.page == run.results.with_suffix(".md")  # the page lies beside its JSON
+        return run.work.name, run.results.name, run.ledger.name
 
     assert paths() == ("cpu64", "downstream_cpu64.json", "cpu64")
     assert paths("--eval-batch-size", "2", "--num-workers", "1") == paths()

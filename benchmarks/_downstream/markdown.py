@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import statistics
 
-from .report import paired
+from .report import mean_sd, paired, task_means
 
 
 def _signed(x: float, digits: int = 1) -> str:
@@ -26,6 +26,14 @@ def _row(cells: list) -> str:
 
 def _table(header: list[str], rows: list[list]) -> list[str]:
     return [_row(header), _row(["---"] * len(header)), *(_row(r) for r in rows)]
+
+
+def _mean_cell(rates: list[float]) -> str:
+    """``mean ± SD (k)``, k = seeds done: the page's table has no fixed seed count to hold cells against."""
+    if not rates:
+        return "—"
+    mean, sd = mean_sd(rates)
+    return f"{mean:.1f}{f' ± {sd:.1f}' if len(rates) > 1 else ''} ({len(rates)})"
 
 
 def _gap(v: dict | None) -> str:
@@ -100,16 +108,10 @@ def markdown(payload: dict, name: str) -> str:
     for task in tasks:
         row = [task]
         for m in methods:
-            rates = success.get(task, {}).get(m, [])
-            sd = f" ± {100 * statistics.pstdev(rates):.1f}" if len(rates) > 1 else ""
-            row.append(f"{100 * statistics.fmean(rates):.1f}{sd} ({len(rates)})" if rates else "—")
+            row.append(_mean_cell(success.get(task, {}).get(m, [])))
         rows.append(row)
-    means = []
-    for m in methods:
-        per_task = [statistics.fmean(success[t][m]) for t in tasks if success.get(t, {}).get(m)]
-        star = "" if len(per_task) == len(tasks) else "*"  # * = over the tasks this method has cells on
-        means.append(f"{100 * statistics.fmean(per_task):.1f}{star}" if per_task else "—")
-    rows.append(["mean over tasks" + ("" if len(tasks) == len(payload["tasks"]) else " run")] + means)
+    run = "" if len(tasks) == len(payload["tasks"]) else " run"
+    rows.append([f"mean over tasks{run}", *task_means(success, tasks, methods)])
     lines += _table(["task", *methods], rows)
 
     goal = payload["target"]

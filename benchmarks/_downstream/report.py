@@ -15,13 +15,28 @@ from .configs import CHUNK, CONFIGS, METHODS, PAPER, BenchConfig
 from .runner import DONE
 
 
+def mean_sd(rates: list[float]) -> tuple[float, float]:
+    """Points: the mean and the population SD over seeds (0 for one seed), as the paper's table gives them."""
+    return 100 * statistics.fmean(rates), 100 * statistics.pstdev(rates) if len(rates) > 1 else 0.0
+
+
 def fmt_cell(rates: list[float], expected: int) -> str:
     if not rates:
         return "—"
-    mean = 100 * statistics.fmean(rates)
-    std = 100 * statistics.pstdev(rates) if len(rates) > 1 else 0.0
+    mean, sd = mean_sd(rates)
     mark = "" if len(rates) == expected else f" ({len(rates)}/{expected})"
-    return f"{mean:.1f} ± {std:.1f}{mark}"
+    return f"{mean:.1f} ± {sd:.1f}{mark}"
+
+
+def task_means(success: dict, tasks: list[str], methods: list[str]) -> list[str]:
+    """Each method's mean over tasks of its per-task mean, as text; ``*`` where it covers only the tasks this
+    method has cells on (a mean over fewer tasks is not comparable with the others')."""
+    out = []
+    for m in methods:
+        per_task = [statistics.fmean(success[t][m]) for t in tasks if success.get(t, {}).get(m)]
+        star = "" if len(per_task) == len(tasks) else "*"
+        out.append(f"{100 * statistics.fmean(per_task):.1f}{star}" if per_task else "—")
+    return out
 
 
 def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
@@ -141,12 +156,7 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
     success = data["success"]
     n = len(cfg.seeds)
     rows = [[task] + [fmt_cell(success.get(task, {}).get(m, []), n) for m in cfg.methods] for task in cfg.tasks]
-    means = []
-    for m in cfg.methods:
-        per_task = [statistics.fmean(success[t][m]) for t in cfg.tasks if success.get(t, {}).get(m)]
-        complete = len(per_task) == len(cfg.tasks)
-        means.append(f"{100 * statistics.fmean(per_task):.1f}" + ("" if complete else "*") if per_task else "—")
-    rows.append(["mean over tasks"] + means)
+    rows.append(["mean over tasks"] + task_means(success, cfg.tasks, cfg.methods))
     print(f"\nsuccess % (mean ± std over seeds {cfg.seeds}; '(k/{n})' = only k seeds done, '—' = none done,")
     print("'*' = mean over the tasks done only)")
     print(table(rows, ["task"] + list(cfg.methods)))
