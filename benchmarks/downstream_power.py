@@ -26,9 +26,13 @@ from _downstream.report import paired  # noqa: E402
 Z = 1.959964 + 0.841621  # two-sided α = 0.05, power 0.8
 
 
-def paired_gaps(report: dict, other: str) -> list[tuple[str, int, float]]:
-    """(task, seed, dcoda − other in points) for every seed both methods finished."""
-    by_task = paired(report["success"], report["success_seeds"], report["config"]["eval_episodes"], base=other)
+def paired_gaps(report: dict, other: str, late: bool = False) -> list[tuple[str, int, float]]:
+    """(task, seed, dcoda − other in points) for every seed both methods finished; ``late``: on the report's
+    second reading (validation success averaged over the second half of training), where it has one."""
+    if late:
+        by_task = (report.get("late_validation") or {}).get("vs", {}).get(other, {})
+    else:
+        by_task = paired(report["success"], report["success_seeds"], report["config"]["eval_episodes"], base=other)
     return [
         (task, seed, diff)
         for task, methods in by_task.items()
@@ -46,16 +50,23 @@ def main(argv: list[str] | None = None) -> int:
     effects = [float(g) for g in args.gaps.split(",")]
     reports = {config: json.loads((RESULTS / f"downstream_{config}.json").read_text()) for config in configs}
     rows, out = [], {}
-    for other in ("none", "dmd"):
-        pairs = [(config, *g) for config, report in reports.items() for g in paired_gaps(report, other)]
-        gaps = [g for *_, g in pairs]
-        if len(gaps) < 2:
-            continue
-        mean, sd = statistics.mean(gaps), statistics.stdev(gaps)
-        need = {f"{e:g}": round((Z * sd / e) ** 2, 1) for e in effects}
-        out[f"dcoda-{other}"] = {"pairs": pairs, "n": len(gaps), "mean": mean, "sd": sd, "n_needed": need}
-        rows.append([f"dcoda − {other}", len(gaps), f"{mean:+.1f}", f"{sd:.1f}"] + [f"{v:.0f}" for v in need.values()])
+    # the test success of each cell's checkpoint (every config), then the late-validation reading of the configs
+    # that validate: the same runs without the checkpoint's swings, so a smaller SD there says how much of the
+    # seeds' spread is the checkpoint rather than the training run
+    for late in (False, True):
+        for other in ("none", "dmd"):
+            pairs = [(config, *g) for config, report in reports.items() for g in paired_gaps(report, other, late)]
+            gaps = [g for *_, g in pairs]
+            if len(gaps) < 2:
+                continue
+            mean, sd = statistics.mean(gaps), statistics.stdev(gaps)
+            need = {f"{e:g}": round((Z * sd / e) ** 2, 1) for e in effects}
+            key = f"late_validation:dcoda-{other}" if late else f"dcoda-{other}"
+            out[key] = {"pairs": pairs, "n": len(gaps), "mean": mean, "sd": sd, "n_needed": need}
+            label = f"dcoda − {other}" + (" (late validation)" if late else "")
+            rows.append([label, len(gaps), f"{mean:+.1f}", f"{sd:.1f}"] + [f"{v:.0f}" for v in need.values()])
     print(table(rows, ["gap", "pairs", "mean", "SD", *(f"n for {e:g} pts" for e in effects)]))
+    print("late validation: each run's validation success averaged over its checkpoints from half the steps on")
     write_result("downstream_power", {"configs": configs, "alpha": 0.05, "power": 0.8, "gaps": out})
     return 0
 

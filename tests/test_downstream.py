@@ -299,11 +299,12 @@ def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
         f.write_text(json.dumps(res))
     narrow = ds.make_config(ds.build_parser().parse_args(["--tasks", "coordinated_lift_ball", "--methods", "none"]))
     cfg = report.widened(narrow, ledger)
-    assert cfg.tasks == ["coordinated_lift_ball", "coordinated_lift_tray"]
-    # a run started for the config's second task still reports the tasks in the config's order
+    # the config's own tasks, methods and seeds, in its order, and what the ledger adds (duplicate, seed 3)
+    assert cfg.tasks == full.tasks == ["coordinated_lift_ball", "coordinated_lift_tray", "dual_push_buttons"]
+    assert cfg.methods == [*full.methods, "duplicate"] and cfg.seeds == [0, 1, 2, 3]
+    # a run started for the config's second task reports the same: a page never depends on what ran last
     narrow = ds.make_config(ds.build_parser().parse_args(["--tasks", "coordinated_lift_tray", "--methods", "none"]))
-    assert report.widened(narrow, ledger).tasks == ["coordinated_lift_ball", "coordinated_lift_tray"]
-    assert cfg.methods == ["none", "dcoda", "duplicate"] and cfg.seeds == [0, 1, 2, 3]
+    assert report.widened(narrow, ledger) == report.widened(full, ledger) == cfg
     results = tmp_path / "downstream.json"
     # the run itself: its one cell is in the ledger, so nothing trains; the summary holds all three
     args = ["--tasks", "coordinated_lift_ball", "--methods", "none", "--seeds", "0", "--work-dir", str(work)]
@@ -718,7 +719,8 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     for (method, seed), (rate, step, last) in measured.items():
         f = cells.ledger_file(ledger, task, method, seed)
         f.parent.mkdir(parents=True, exist_ok=True)
-        curve = {str(s): 0.05 * (s // 500) for s in range(500, 3001, 500)}
+        lift = {"none": 0.0, "dcoda": 0.1, "dmd": 0.2}[method]  # each method's validation curve its own
+        curve = {str(s): 0.05 * (s // 500) + lift for s in range(500, 3001, 500)}
         res = {"settings": configs.cell_settings(cfg, task, method, seed), "success_rate": rate, "n_episodes": 50}
         res["selection"] = {"step": step, "val_success": curve, "last": {"step": 3000, "success_rate": last}}
         f.write_text(json.dumps(res))
@@ -749,4 +751,11 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     # what the choice bought over the last checkpoint: only runs where it chose another (not dmd's seed 0)
     assert "| none | 2 of 2 | −6.0 ± 6.0 | 0 / 1 |" in page and "| dcoda | 2 of 2 | +14.0 ± 4.0 | 2 / 0 |" in page
     assert "| dmd | " not in page.split("What the checkpoint choice bought")[1]
+    # the second reading: each run's validation mean over steps 1500-3000 (15..30 % plus its method's lift)
+    late = page.split("A second reading: validation success averaged over steps ≥ 1500")[1]
+    late_rows = [r for r in late.splitlines() if r.startswith(f"| {task} |")]
+    assert late_rows[0].rstrip(" |").split(" | ")[1:4] == ["22.5 ± 0.0 (2)", "32.5 ± 0.0 (2)", "42.5 (1)"]
+    assert late_rows[1].split(" | ")[1] == "+10.0 ± 0.0 (2)"  # dcoda − none, paired on seeds 0 and 1
+    assert late_rows[1].rstrip(" |").split(" | ")[-1] == "−10.0 (1)"  # dcoda − dmd, on seed 0 alone
+    assert data["late_validation"]["vs"]["none"][task]["dcoda"]["seeds"] == [0, 1]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only", "--markdown", ""]) == 0

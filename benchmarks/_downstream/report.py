@@ -104,6 +104,39 @@ def paired(success: dict, seeds_of: dict, episodes: int, base: str = "none") -> 
     return out
 
 
+def late_validation(cells: list[dict], steps: int, val_episodes: int) -> dict:
+    """Each run's validation success averaged over its checkpoints in the second half of training, and the gaps
+    paired by seed on it: a second reading of the same runs, not the paper's protocol.
+
+    Why: the test rate of one checkpoint carries the run's checkpoint-to-checkpoint swings (and, chosen on 20
+    validation episodes, a selection effect of the size of the gaps); the mean over the late checkpoints keeps what
+    the run learned and averages the swings out, at no extra evaluation. The checkpoints share their validation
+    episodes, so ``se_eval`` is that of ``val_episodes`` episodes (conservative), and ``se_seeds`` is the figure
+    to read. Empty where no cell has a validation curve, or the config chooses no checkpoint on validation.
+    """
+    if val_episodes <= 0:
+        return {}
+    from_step = steps // 2
+    success: dict = {}
+    seeds_of: dict = {}
+    for c in cells:  # collect's order: task, method, seed, so each list lines up with its seeds
+        curve = c.get("selection", {}).get("val_success") or {}
+        late = [rate for step, rate in curve.items() if int(step) >= from_step]
+        if late:
+            success.setdefault(c["task"], {}).setdefault(c["method"], []).append(statistics.fmean(late))
+            seeds_of.setdefault(c["task"], {}).setdefault(c["method"], []).append(c["seed"])
+    if not success:
+        return {}
+    dmd_variants = {m for per in success.values() for m in per if m.startswith("dmd")}
+    return {
+        "from_step": from_step,
+        "success": success,
+        "success_seeds": seeds_of,
+        # against none, and each dmd variant as the base of its dcoda twin (the Markdown page's comparisons)
+        "vs": {b: paired(success, seeds_of, val_episodes, base=b) for b in ["none", *sorted(dmd_variants)]},
+    }
+
+
 def target(success: dict, seeds_of: dict, episodes: int, tasks: list[str]) -> dict:
     """The issue's target, on the tasks where dcoda has paired cells with both none and dmd.
 
@@ -133,7 +166,15 @@ def widened(cfg: BenchConfig, ledger: Path) -> BenchConfig:
     still do not count (``finished`` checks them): they show as missing. The cells of configs that chose a
     checkpoint on validation and measured this config's run on the way (``from_selection_run``) count too.
     """
-    tasks, methods, seeds = list(cfg.tasks), list(cfg.methods), list(cfg.seeds)
+    # the named config's own tasks, methods and seeds too: the summary (its "not every task done", its list of
+    # what was not run) is then the same whichever --tasks / --methods the run that wrote it was started with. A
+    # run with overrides (a probe: cpu64+steps=3000) has no selection of its own to hold itself to but the cells
+    # run under it, and is not widened to its base config's.
+    named = None if cfg.cli_overrides else CONFIGS.get(cfg.name)
+    tasks, methods, seeds = (
+        list(dict.fromkeys([*getattr(cfg, k), *(getattr(named, k) if named else [])]))
+        for k in ("tasks", "methods", "seeds")
+    )
     for f in sorted(ledger.parent.glob("*/*/*_seed*.json")):
         method, _, seed = f.stem.rpartition("_seed")
         if method in METHODS and seed.isdigit():
@@ -227,6 +268,7 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
         "table": rows,
         "vs_none": vs,
         "target": goal,
+        "late_validation": late_validation(data["cells"], cfg.steps, cfg.val_episodes or 0),
     }
     write_result("downstream", payload, path=results_path)
     if plot_path is not None:
