@@ -29,10 +29,13 @@ Z = 1.959964 + 0.841621  # two-sided α = 0.05, power 0.8
 def paired_gaps(report: dict, other: str, late: bool = False) -> list[tuple[str, int, float]]:
     """(task, seed, dcoda − other in points) for every seed both methods finished; ``late``: on the report's
     second reading (validation success averaged over the second half of training), where it has one."""
+    source, episodes = report, report["config"]["eval_episodes"]
     if late:
-        by_task = (report.get("late_validation") or {}).get("vs", {}).get(other, {})
-    else:
-        by_task = paired(report["success"], report["success_seeds"], report["config"]["eval_episodes"], base=other)
+        source = report.get("late_validation") or {}
+        if not source:
+            return []
+        episodes = source["val_episodes"]
+    by_task = paired(source["success"], source["success_seeds"], episodes, base=other)
     return [
         (task, seed, diff)
         for task, methods in by_task.items()

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import statistics
 
-from .report import mean_sd, paired, task_means
+from .report import mean_sd, over_tasks, paired, task_means
 
 
 def _signed(x: float, digits: int = 1) -> str:
@@ -174,7 +174,7 @@ def markdown(payload: dict, name: str) -> str:
             ]  # fmt: skip
             lines += _table(["seed", *methods], rows)
     lines += choice_gains(cells, methods)
-    lines += late_validation_section(payload.get("late_validation") or {}, tasks, methods, cfg)
+    lines += late_validation_section(payload.get("late_validation") or {}, tasks, methods)
     missing: dict[tuple[str, str], list[int]] = {}
     for c in payload.get("missing", []):
         if c["task"] in tasks and c["method"] in methods:
@@ -214,28 +214,25 @@ def choice_gains(cells: dict, methods: list[str]) -> list[str]:
     return ["", intro, "", *_table(head, rows)]
 
 
-def late_validation_section(late: dict, tasks: list[str], methods: list[str], cfg: dict) -> list[str]:
+def late_validation_section(late: dict, tasks: list[str], methods: list[str]) -> list[str]:
     """The same runs read by their mean validation success over the second half of training (``report.
     late_validation``): per method, and the page's paired gaps on it."""
     if not late:
         return []
-    success = late["success"]
+    success, seeds_of = late["success"], late["success_seeds"]
     methods = [m for m in methods if any(m in success.get(t, {}) for t in tasks)]
-    pairs = [(m, b) for m, b in comparisons(methods) if b in late["vs"]]
+    pairs = comparisons(methods)  # the same pairs as the page's test-success gaps, paired the same way
+    vs = {b: paired(success, seeds_of, late["val_episodes"], base=b) for b in {b for _, b in pairs}}
     means = [[t, *(_mean_cell(success.get(t, {}).get(m, [])) for m in methods)] for t in tasks]
     means.append(["mean over tasks", *task_means(success, tasks, methods)])
-    gaps = [[t, *(_gap(late["vs"][b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
-    over_tasks = []
-    for m, b in pairs:  # mean over tasks of the per-task paired gaps; * = over the tasks that have the pair
-        per_task = [v["mean"] for t in tasks if (v := late["vs"][b].get(t, {}).get(m))]
-        star = "" if len(per_task) == len(tasks) else "*"
-        over_tasks.append(_signed(statistics.fmean(per_task)) + star if per_task else "—")
-    gaps.append(["mean over tasks", *over_tasks])
+    gaps = [[t, *(_gap(vs[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
+    per_pair = ([v["mean"] for t in tasks if (v := vs[b].get(t, {}).get(m))] for m, b in pairs)
+    gaps.append(["mean over tasks", *(over_tasks(d, len(tasks), _signed) for d in per_pair)])
     intro = (
         f"## A second reading: validation success averaged over steps ≥ {late['from_step']} (not the paper's protocol)"
     )
     why = (
-        f"Each run's mean success on the {cfg['val_episodes']} validation episodes over its checkpoints from step "
+        f"Each run's mean success on the {late['val_episodes']} validation episodes over its checkpoints from step "
         f"{late['from_step']} on: the same training runs as above, read without picking one checkpoint (whose test "
         "rate carries the run's checkpoint-to-checkpoint swings and the pick's selection effect). The checkpoints "
         "share their episodes. Success %: mean ± SD over seeds (k seeds done)."

@@ -28,15 +28,25 @@ def fmt_cell(rates: list[float], expected: int) -> str:
     return f"{mean:.1f} ± {sd:.1f}{mark}"
 
 
+def over_tasks(per_task: list[float], n_tasks: int, fmt=lambda x: f"{x:.1f}") -> str:
+    """A mean over tasks as text; ``*`` where it covers only some of the ``n_tasks`` (a mean over fewer tasks
+    is not comparable with the others')."""
+    if not per_task:
+        return "—"
+    return fmt(statistics.fmean(per_task)) + ("" if len(per_task) == n_tasks else "*")
+
+
+def _points(rate: float) -> str:
+    """A rate as points, scaled after the mean (as the per-task cells are, so the two round alike)."""
+    return f"{100 * rate:.1f}"
+
+
 def task_means(success: dict, tasks: list[str], methods: list[str]) -> list[str]:
-    """Each method's mean over tasks of its per-task mean, as text; ``*`` where it covers only the tasks this
-    method has cells on (a mean over fewer tasks is not comparable with the others')."""
-    out = []
-    for m in methods:
-        per_task = [statistics.fmean(success[t][m]) for t in tasks if success.get(t, {}).get(m)]
-        star = "" if len(per_task) == len(tasks) else "*"
-        out.append(f"{100 * statistics.fmean(per_task):.1f}{star}" if per_task else "—")
-    return out
+    """Each method's mean over tasks of its per-task mean success, in points (``over_tasks``)."""
+    return [
+        over_tasks([statistics.fmean(success[t][m]) for t in tasks if success.get(t, {}).get(m)], len(tasks), _points)
+        for m in methods
+    ]
 
 
 def collect(cfg: BenchConfig, work: Path, ledger: Path) -> dict:
@@ -127,13 +137,13 @@ def late_validation(cells: list[dict], steps: int, val_episodes: int) -> dict:
             seeds_of.setdefault(c["task"], {}).setdefault(c["method"], []).append(c["seed"])
     if not success:
         return {}
-    dmd_variants = {m for per in success.values() for m in per if m.startswith("dmd")}
     return {
         "from_step": from_step,
+        "val_episodes": val_episodes,
         "success": success,
         "success_seeds": seeds_of,
-        # against none, and each dmd variant as the base of its dcoda twin (the Markdown page's comparisons)
-        "vs": {b: paired(success, seeds_of, val_episodes, base=b) for b in ["none", *sorted(dmd_variants)]},
+        # the issue's two gaps, for readers of the JSON; the page and the power analysis pair what they need
+        "vs": {b: paired(success, seeds_of, val_episodes, base=b) for b in ("none", "dmd")},
     }
 
 
@@ -268,7 +278,7 @@ def report(cfg: BenchConfig, work: Path, results_path: Path, plot_path: Path | N
         "table": rows,
         "vs_none": vs,
         "target": goal,
-        "late_validation": late_validation(data["cells"], cfg.steps, cfg.val_episodes or 0),
+        "late_validation": late_validation(data["cells"], cfg.steps, cfg.val_episodes),
     }
     write_result("downstream", payload, path=results_path)
     if plot_path is not None:
