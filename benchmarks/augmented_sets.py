@@ -64,6 +64,24 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float | None:
     return value if np.isfinite(value) else None
 
 
+def detail(frames: np.ndarray) -> float | None:
+    """Mean |4-neighbour Laplacian| per pixel and channel, in 0-255 levels: the image's fine detail.
+
+    A synthesizer that smooths (a denoiser's regression to the mean) lowers it; one that adds texture or
+    noise raises it. Read as a ratio to the same frames' sources, it says whether a set is a blurrier or a
+    noisier version of the demos, which a mean difference from the source cannot tell apart.
+    """
+    if not len(frames):
+        return None
+    x = frames.astype(np.float32)
+    lap = 4 * x[:, 1:-1, 1:-1] - x[:, :-2, 1:-1] - x[:, 2:, 1:-1] - x[:, 1:-1, :-2] - x[:, 1:-1, 2:]
+    return float(np.abs(lap).mean())
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return None if a is None or not b else a / b
+
+
 def twin_map(provenance: Path) -> tuple[dict[int, int], set[int], int]:
     """(twin episode → its source episode, original episodes, replaced-frame count) from ``meta/dcoda.json``."""
     prov = json.loads((provenance / "meta" / "dcoda.json").read_text())
@@ -112,8 +130,15 @@ def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
         stats["digests"] = {"pixels": pix_digests, "provenance": pix_digests if prov == pix else content_digests(prov)}
         for cam in cameras:
             mine, theirs = _stack(eps, rep + cop, cam), _stack(src, sources[name], cam)
+            change = np.abs(mine[:n_rep].astype(np.int16) - theirs[:n_rep].astype(np.int16))
+            per_frame = change.reshape(n_rep, -1).mean(axis=1)
             stats[cam] = {
                 "replaced_vs_source_mad": _mad(mine[:n_rep], theirs[:n_rep]),
+                # how unevenly the change is spread over the replaced frames (SD of each frame's mean change)
+                "replaced_vs_source_mad_sd": float(per_frame.std()) if n_rep else None,
+                "replaced_detail": detail(mine[:n_rep]),
+                "replaced_detail_vs_source": _ratio(detail(mine[:n_rep]), detail(theirs[:n_rep])),
+                "copied_detail_vs_source": _ratio(detail(mine[n_rep:]), detail(theirs[n_rep:])),
                 "replaced_vs_source_psnr": _psnr(mine[:n_rep], theirs[:n_rep]),
                 "copied_vs_source_mad": _mad(mine[n_rep:], theirs[n_rep:]),
                 "originals_identical_to_source": all(np.array_equal(eps[e][cam], src[e][cam]) for e in originals),
@@ -133,6 +158,7 @@ def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
             pair[cam] = {
                 "replaced_mad": _mad(xa[:n_rep], xb[:n_rep]),
                 "replaced_psnr": _psnr(xa[:n_rep], xb[:n_rep]),
+                "replaced_detail_ratio": _ratio(detail(xa[:n_rep]), detail(xb[:n_rep])),
                 "copied_mad": _mad(xa[n_rep:], xb[n_rep:]),
                 "frames_differing": int((per_frame > 0).sum()),
                 "replaced_share_of_training_frames": n_rep / total,
@@ -187,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
                         f"{st['replaced_frames']}/{st['frames']}",
                         _fmt(c["replaced_vs_source_mad"], ".2f"),
                         _fmt(c["copied_vs_source_mad"], ".2f"),
+                        _fmt(c["replaced_detail_vs_source"], ".3f"),
                         "yes" if c["originals_identical_to_source"] else "no",
                     ]
                 )
@@ -200,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
                 "replaced / frames",
                 "|replaced − source|",
                 "|copied − source|",
+                "detail replaced / source",
                 "originals exact",
             ],
         )
@@ -216,6 +244,7 @@ def main(argv: list[str] | None = None) -> int:
                         _fmt(c["replaced_mad"], ".2f"),
                         _fmt(c["replaced_psnr"], ".1f"),
                         _fmt(c["copied_mad"], ".3f"),
+                        _fmt(c["replaced_detail_ratio"], ".3f"),
                         f"{c['replaced_share_of_training_frames']:.1%}",
                     ]
                 )
@@ -230,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
                 "|a − b| replaced",
                 "PSNR a vs b (dB)",
                 "|a − b| copied",
+                "detail a / b replaced",
                 "replaced share of set",
             ],
         )
@@ -237,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     for key, res in results.items():
         scale = ", ".join(f"{c.rsplit('.', 1)[-1]} {v:.2f}" for c, v in res["source_adjacent_mad"].items())
         print(f"{key}: consecutive source frames differ by {scale}")
-    print("(mean absolute difference in 0–255 levels per pixel, over the frames named)")
+    print("(mean absolute difference in 0–255 levels per pixel, over the frames named; detail: mean |Laplacian|)")
     name = args.name or ("sets" if args.sets else args.config)
     write_result(f"augmented_sets_{name}", {"what": __doc__.split("\n\n")[0], "results": results})
     return 0

@@ -74,3 +74,21 @@ def test_a_set_against_itself_differs_nowhere_and_mismatched_sets_are_refused(tw
     DCodaTransform(cfg).run()
     with pytest.raises(ValueError, match="same episodes"):
         augmented_sets.measure(source, {"warp": (roots["warp"], roots["warp"]), "ep1": (other, other)})
+
+
+def test_detail_tells_a_blurrier_set_from_a_noisier_one(two_sets):
+    import cv2
+    import numpy as np
+
+    source, roots = two_sets
+    cams, eps = augmented_sets._episodes(source)
+    frames = np.concatenate([e[cams[0]] for e in eps.values()])
+    base = augmented_sets.detail(frames)
+    blurred = np.stack([cv2.GaussianBlur(f, (5, 5), 1.0) for f in frames])
+    noisy = np.clip(frames.astype(np.int16) + np.random.default_rng(0).integers(-8, 9, frames.shape), 0, 255)
+    assert augmented_sets.detail(blurred) < 0.8 * base < base < augmented_sets.detail(noisy.astype(np.uint8))
+    assert augmented_sets.detail(frames[:0]) is None
+    # identity's replaced frames are the source re-encoded: the codec's slight smoothing only
+    res = augmented_sets.measure(source, {"identity": (roots["identity"], roots["identity"])})
+    for cam in cams:
+        assert 0.85 < res["sets"]["identity"][cam]["replaced_detail_vs_source"] <= 1.02, cam

@@ -759,3 +759,14 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     assert late_rows[1].rstrip(" |").split(" | ")[-1] == "−10.0 (1)"  # dcoda − dmd, on seed 0 alone
     assert data["late_validation"]["vs"]["none"][task]["dcoda"]["seeds"] == [0, 1]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only", "--markdown", ""]) == 0
+    # a probe's unrun seeds go on a line of their own, after the issue's methods' (which they would bury)
+    probe = cells.ledger_file(ledger, task, "dmd_renoise", 0)
+    res = {"settings": configs.cell_settings(cfg, task, "dmd_renoise", 0), "success_rate": 0.3, "n_episodes": 50}
+    probe.write_text(json.dumps(res))
+    assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
+    lines = results.with_suffix(".md").read_text().splitlines()
+    todo = next(r for r in lines if r.startswith("Not done yet: "))
+    probes = next(r for r in lines if r.startswith("Probes not run for: "))
+    assert f"{task} / dmd seeds 1, 2" in todo and "dmd_renoise" not in todo
+    assert probes == f"Probes not run for: {task} / dmd_renoise seeds 1, 2."
+    assert lines.index(todo) < lines.index(probes)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import statistics
 
+from .configs import ISSUE_METHODS
 from .report import mean_sd, over_tasks, paired, task_means
 
 
@@ -179,11 +180,15 @@ def markdown(payload: dict, name: str) -> str:
     for c in payload.get("missing", []):
         if c["task"] in tasks and c["method"] in methods:
             missing.setdefault((c["task"], c["method"]), []).append(c["seed"])
-    if missing:
+    # the issue's methods first, on a line of their own: the probes' unrun seeds would bury them
+    for label, issue in (("Not done yet", True), ("Probes not run for", False)):
         todo = "; ".join(
-            f"{t} / {m} seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}" for (t, m), seeds in missing.items()
+            f"{t} / {m} seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}"
+            for (t, m), seeds in missing.items()
+            if (m in ISSUE_METHODS) == issue
         )
-        lines += ["", f"Not done yet: {todo}."]
+        if todo:
+            lines += ["", f"{label}: {todo}."]
     unrun = [m for m in payload["methods"] if m not in methods] + [t for t in payload["tasks"] if t not in tasks]
     if unrun:
         lines += ["", f"Not run in this config: {', '.join(unrun)}."]
