@@ -5,8 +5,10 @@ method with ``dcoda`` by (config, task, training seed) with the report's own pai
 (``_downstream.report.paired``: by seed number, a report lists only the seeds done) and applies the
 paired-test sample size n = ((z_{1-α/2} + z_{1-β}) · SD / gap)² at α = 0.05, 80% power.
 Configs that share training runs (``cpu64val`` cells count in ``cpu64+steps=3000``) make some pairs
-dependent, so n is a lower bound on what a fresh comparison needs. Prints a table and writes
-``results/downstream_power.json``.
+dependent, so n is a lower bound on what a fresh comparison needs. A second table tests each config's gaps
+on their own (its pairs are independent training runs): a paired t-test and a Wilcoxon signed-rank test of
+gap = 0, two-sided, so a gap quoted as "about two standard errors" has its p beside it. Prints the tables and
+writes ``results/downstream_power.json``.
 
     python benchmarks/downstream_power.py [--configs cpu64,cpu64+steps=3000,cpu64val]
 """
@@ -44,6 +46,23 @@ def paired_gaps(report: dict, other: str, late: bool = False) -> list[tuple[str,
     ]
 
 
+def paired_tests(gaps: list[float]) -> dict:
+    """Two-sided tests of a zero mean gap over independent pairs. Both, because the gaps are few and their
+    distribution unknown: the t-test assumes normal gaps, Wilcoxon only symmetric ones (ties at 0 dropped)."""
+    from scipy import stats
+
+    wins, losses = sum(g > 0 for g in gaps), sum(g < 0 for g in gaps)
+    out = {"n": len(gaps), "mean": statistics.mean(gaps), "wins": wins, "losses": losses}
+    out["ties"] = len(gaps) - wins - losses
+    out["t_p"] = float(stats.ttest_1samp(gaps, 0.0).pvalue) if len(gaps) > 1 and len(set(gaps)) > 1 else None
+    out["wilcoxon_p"] = float(stats.wilcoxon(gaps).pvalue) if wins + losses > 0 else None
+    return out
+
+
+def _p(x: float | None) -> str:
+    return "—" if x is None else f"{x:.3f}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--configs", default="cpu64,cpu64+steps=3000,cpu64val")
@@ -70,7 +89,23 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([label, len(gaps), f"{mean:+.1f}", f"{sd:.1f}"] + [f"{v:.0f}" for v in need.values()])
     print(table(rows, ["gap", "pairs", "mean", "SD", *(f"n for {e:g} pts" for e in effects)]))
     print("late validation: each run's validation success averaged over its checkpoints from half the steps on")
-    write_result("downstream_power", {"configs": configs, "alpha": 0.05, "power": 0.8, "gaps": out})
+    tests, rows = {}, []
+    for config, report in reports.items():
+        for late in (False, True):
+            for other in ("none", "dmd"):
+                gaps = [g for *_, g in paired_gaps(report, other, late)]
+                if len(gaps) < 2:
+                    continue
+                key = f"{config}:" + (f"late_validation:dcoda-{other}" if late else f"dcoda-{other}")
+                t = tests[key] = paired_tests(gaps)
+                label = f"dcoda − {other}" + (" (late validation)" if late else "")
+                wlt = f"{t['wins']} / {t['losses']} / {t['ties']}"
+                rows.append([config, label, t["n"], f"{t['mean']:+.1f}", wlt, _p(t["t_p"]), _p(t["wilcoxon_p"])])
+    print()
+    print(table(rows, ["config", "gap", "pairs", "mean", "dcoda ahead / behind / level", "p (t)", "p (Wilcoxon)"]))
+    print("p: two-sided, gap = 0, over the config's (task, seed) pairs pooled; configs share runs, so test one")
+    result = {"configs": configs, "alpha": 0.05, "power": 0.8, "gaps": out, "tests": tests}
+    write_result("downstream_power", result)
     return 0
 
 

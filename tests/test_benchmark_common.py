@@ -74,3 +74,14 @@ def test_power_analysis_pairs_by_seed_number():
     assert [(s, round(g, 6)) for _, s, g in dmd] == [(1, 4.0), (3, 6.0)]
     assert len(downstream_power.paired_gaps(report, "none")) == 3
     assert downstream_power.paired_gaps(report, "oracle") == []
+
+
+def test_paired_tests_count_sides_and_reject_only_a_consistent_gap():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import downstream_power
+
+    steady = downstream_power.paired_tests([8.0, 10.0, 12.0, 6.0, 9.0, 11.0, 7.0, 10.0])
+    assert steady["wins"] == 8 and steady["losses"] == 0 and steady["t_p"] < 0.001 and steady["wilcoxon_p"] < 0.01
+    mixed = downstream_power.paired_tests([10.0, -8.0, 4.0, -6.0, 0.0, 2.0, -4.0])
+    assert (mixed["wins"], mixed["losses"], mixed["ties"]) == (3, 3, 1)
+    assert mixed["t_p"] > 0.5 and mixed["wilcoxon_p"] > 0.5
