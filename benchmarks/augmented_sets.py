@@ -130,14 +130,16 @@ def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
         stats["digests"] = {"pixels": pix_digests, "provenance": pix_digests if prov == pix else content_digests(prov)}
         for cam in cameras:
             mine, theirs = _stack(eps, rep + cop, cam), _stack(src, sources[name], cam)
+            # each replaced frame's mean change from its source: their mean is the set's, their SD how unevenly
+            # the change is spread over the frames (frames are equal in size, so the mean of means is exact)
             change = np.abs(mine[:n_rep].astype(np.int16) - theirs[:n_rep].astype(np.int16))
             per_frame = change.reshape(n_rep, -1).mean(axis=1)
+            replaced_detail = detail(mine[:n_rep])
             stats[cam] = {
-                "replaced_vs_source_mad": _mad(mine[:n_rep], theirs[:n_rep]),
-                # how unevenly the change is spread over the replaced frames (SD of each frame's mean change)
+                "replaced_vs_source_mad": float(per_frame.mean()) if n_rep else None,
                 "replaced_vs_source_mad_sd": float(per_frame.std()) if n_rep else None,
-                "replaced_detail": detail(mine[:n_rep]),
-                "replaced_detail_vs_source": _ratio(detail(mine[:n_rep]), detail(theirs[:n_rep])),
+                "replaced_detail": replaced_detail,
+                "replaced_detail_vs_source": _ratio(replaced_detail, detail(theirs[:n_rep])),
                 "copied_detail_vs_source": _ratio(detail(mine[n_rep:]), detail(theirs[n_rep:])),
                 "replaced_vs_source_psnr": _psnr(mine[:n_rep], theirs[:n_rep]),
                 "copied_vs_source_mad": _mad(mine[n_rep:], theirs[n_rep:]),

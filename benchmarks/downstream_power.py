@@ -63,6 +63,14 @@ def _p(x: float | None) -> str:
     return "—" if x is None else f"{x:.3f}"
 
 
+def _key(late: bool, other: str) -> str:
+    return f"late_validation:dcoda-{other}" if late else f"dcoda-{other}"
+
+
+def _label(late: bool, other: str) -> str:
+    return f"dcoda − {other}" + (" (late validation)" if late else "")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--configs", default="cpu64,cpu64+steps=3000,cpu64val")
@@ -71,36 +79,34 @@ def main(argv: list[str] | None = None) -> int:
     configs = args.configs.split(",")
     effects = [float(g) for g in args.gaps.split(",")]
     reports = {config: json.loads((RESULTS / f"downstream_{config}.json").read_text()) for config in configs}
-    rows, out = [], {}
     # the test success of each cell's checkpoint (every config), then the late-validation reading of the configs
     # that validate: the same runs without the checkpoint's swings, so a smaller SD there says how much of the
     # seeds' spread is the checkpoint rather than the training run
-    for late in (False, True):
-        for other in ("none", "dmd"):
-            pairs = [(config, *g) for config, report in reports.items() for g in paired_gaps(report, other, late)]
-            gaps = [g for *_, g in pairs]
-            if len(gaps) < 2:
-                continue
-            mean, sd = statistics.mean(gaps), statistics.stdev(gaps)
-            need = {f"{e:g}": round((Z * sd / e) ** 2, 1) for e in effects}
-            key = f"late_validation:dcoda-{other}" if late else f"dcoda-{other}"
-            out[key] = {"pairs": pairs, "n": len(gaps), "mean": mean, "sd": sd, "n_needed": need}
-            label = f"dcoda − {other}" + (" (late validation)" if late else "")
-            rows.append([label, len(gaps), f"{mean:+.1f}", f"{sd:.1f}"] + [f"{v:.0f}" for v in need.values()])
+    readings = [(late, other) for late in (False, True) for other in ("none", "dmd")]
+    gaps_of = {(c, *r): paired_gaps(report, r[1], r[0]) for c, report in reports.items() for r in readings}
+    rows, out = [], {}
+    for late, other in readings:
+        pairs = [(c, *g) for c in configs for g in gaps_of[(c, late, other)]]
+        gaps = [g for *_, g in pairs]
+        if len(gaps) < 2:
+            continue
+        mean, sd = statistics.mean(gaps), statistics.stdev(gaps)
+        need = {f"{e:g}": round((Z * sd / e) ** 2, 1) for e in effects}
+        out[_key(late, other)] = {"pairs": pairs, "n": len(gaps), "mean": mean, "sd": sd, "n_needed": need}
+        rows.append([_label(late, other), len(gaps), f"{mean:+.1f}", f"{sd:.1f}"] + [f"{v:.0f}" for v in need.values()])
     print(table(rows, ["gap", "pairs", "mean", "SD", *(f"n for {e:g} pts" for e in effects)]))
     print("late validation: each run's validation success averaged over its checkpoints from half the steps on")
     tests, rows = {}, []
-    for config, report in reports.items():
-        for late in (False, True):
-            for other in ("none", "dmd"):
-                gaps = [g for *_, g in paired_gaps(report, other, late)]
-                if len(gaps) < 2:
-                    continue
-                key = f"{config}:" + (f"late_validation:dcoda-{other}" if late else f"dcoda-{other}")
-                t = tests[key] = paired_tests(gaps)
-                label = f"dcoda − {other}" + (" (late validation)" if late else "")
-                wlt = f"{t['wins']} / {t['losses']} / {t['ties']}"
-                rows.append([config, label, t["n"], f"{t['mean']:+.1f}", wlt, _p(t["t_p"]), _p(t["wilcoxon_p"])])
+    for config in configs:
+        for late, other in readings:
+            gaps = [g for *_, g in gaps_of[(config, late, other)]]
+            if len(gaps) < 2:
+                continue
+            t = tests[f"{config}:{_key(late, other)}"] = paired_tests(gaps)
+            wlt = f"{t['wins']} / {t['losses']} / {t['ties']}"
+            rows.append(
+                [config, _label(late, other), t["n"], f"{t['mean']:+.1f}", wlt, _p(t["t_p"]), _p(t["wilcoxon_p"])]
+            )
     print()
     print(table(rows, ["config", "gap", "pairs", "mean", "dcoda ahead / behind / level", "p (t)", "p (Wilcoxon)"]))
     print("p: two-sided, gap = 0, over the config's (task, seed) pairs pooled; configs share runs, so test one")
