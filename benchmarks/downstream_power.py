@@ -23,7 +23,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, table, write_result  # noqa: E402
-from _downstream.report import paired  # noqa: E402
+from _downstream.markdown import p_text  # noqa: E402
+from _downstream.report import paired, paired_tests  # noqa: E402
 
 Z = 1.959964 + 0.841621  # two-sided α = 0.05, power 0.8
 
@@ -44,23 +45,6 @@ def paired_gaps(report: dict, other: str, late: bool = False) -> list[tuple[str,
         if "dcoda" in methods
         for seed, diff in zip(methods["dcoda"]["seeds"], methods["dcoda"]["diff"], strict=True)
     ]
-
-
-def paired_tests(gaps: list[float]) -> dict:
-    """Two-sided tests of a zero mean gap over independent pairs. Both, because the gaps are few and their
-    distribution unknown: the t-test assumes normal gaps, Wilcoxon only symmetric ones (ties at 0 dropped)."""
-    from scipy import stats
-
-    wins, losses = sum(g > 0 for g in gaps), sum(g < 0 for g in gaps)
-    out = {"n": len(gaps), "mean": statistics.mean(gaps), "wins": wins, "losses": losses}
-    out["ties"] = len(gaps) - wins - losses
-    out["t_p"] = float(stats.ttest_1samp(gaps, 0.0).pvalue) if len(gaps) > 1 and len(set(gaps)) > 1 else None
-    out["wilcoxon_p"] = float(stats.wilcoxon(gaps).pvalue) if wins + losses > 0 else None
-    return out
-
-
-def _p(x: float | None) -> str:
-    return "—" if x is None else f"{x:.3f}"
 
 
 def _key(late: bool, other: str) -> str:
@@ -103,10 +87,8 @@ def main(argv: list[str] | None = None) -> int:
             if len(gaps) < 2:
                 continue
             t = tests[f"{config}:{_key(late, other)}"] = paired_tests(gaps)
-            wlt = f"{t['wins']} / {t['losses']} / {t['ties']}"
-            rows.append(
-                [config, _label(late, other), t["n"], f"{t['mean']:+.1f}", wlt, _p(t["t_p"]), _p(t["wilcoxon_p"])]
-            )
+            wlt, ps = f"{t['wins']} / {t['losses']} / {t['ties']}", (p_text(t["t_p"]), p_text(t["wilcoxon_p"]))
+            rows.append([config, _label(late, other), t["n"], f"{t['mean']:+.1f}", wlt, *ps])
     print()
     print(table(rows, ["config", "gap", "pairs", "mean", "dcoda ahead / behind / level", "p (t)", "p (Wilcoxon)"]))
     print("p: two-sided, gap = 0, over the config's (task, seed) pairs pooled; configs share runs, so test one")

@@ -746,6 +746,10 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     gap = data["vs_none"][task]["dcoda"]
     assert f"+{gap['mean']:.1f} ± {gap['se_seeds']:.1f} (2)" in page and gap["mean"] == pytest.approx(16.0)
     assert "dcoda − none **+16.0**, dcoda − dmd **−12.0** points: **not met** (not every task done)" in page
+    # the gaps pooled over (task, seed) and tested: +14, +18 give t = 8 on 1 df, p = 1 - 2/pi atan 8 = 0.079;
+    # a gap of one pair is not tested
+    pooled = next(r for r in page.splitlines() if r.startswith("| pooled |"))
+    assert pooled.rstrip(" |").split(" | ")[1:] == ["2 / 0 / 0; p 0.079 / 0.500", "—", "—"]
     assert f"{task} / dmd seeds 1, 2" in page and "Not run in this config: identity" in page
     assert "identity" not in rows["task"]  # no column for a method without a cell
     # what the choice bought over the last checkpoint: only runs where it chose another (not dmd's seed 0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import statistics
 
 from .configs import ISSUE_METHODS
-from .report import mean_sd, over_tasks, paired, task_means
+from .report import mean_sd, over_tasks, paired, paired_tests, task_means
 
 
 def _signed(x: float, digits: int = 1) -> str:
@@ -43,6 +43,30 @@ def _gap(v: dict | None) -> str:
         return "—"
     se = "" if v["se_seeds"] is None else f" ± {v['se_seeds']:.1f}"
     return f"{_signed(v['mean'])}{se} ({len(v['seeds'])})"
+
+
+def p_text(x: float | None) -> str:
+    return "—" if x is None else f"{x:.3f}"
+
+
+POOLED_NOTE = (
+    "Pooled: every (task, seed) pair of the gap, the first method ahead / behind / level, and two-sided p of a "
+    "zero gap (paired t / Wilcoxon signed-rank); the page reads several gaps on two readings, so take p as rough."
+)
+
+
+def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list[str] | None:
+    """The gaps' row pooled over tasks: the per-task se's of a few seeds each say little on their own, and the
+    issue's target is read over the tasks, so the page tests the pooled pairs (None: no gap has 2 pairs)."""
+    cells = []
+    for m, b in pairs:
+        diffs = [d for t in tasks if (v := vs[b].get(t, {}).get(m)) for d in v["diff"]]
+        if len(diffs) < 2:
+            cells.append("—")
+            continue
+        r = paired_tests(diffs)
+        cells.append(f"{r['wins']} / {r['losses']} / {r['ties']}; p {p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}")
+    return None if all(c == "—" for c in cells) else ["pooled", *cells]
 
 
 def comparisons(methods: list[str]) -> list[tuple[str, str]]:
@@ -137,7 +161,10 @@ def markdown(payload: dict, name: str) -> str:
             "",
         ]
         header = ["task", *(f"{m} − {b}" for m, b in pairs)]
-        lines += _table(header, [[t, *(_gap(gaps[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks])
+        rows = [[t, *(_gap(gaps[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
+        pooled = pooled_row(gaps, tasks, pairs)
+        lines += _table(header, rows + [pooled] * (pooled is not None))
+        lines += ["", POOLED_NOTE] * (pooled is not None)
 
     for task in tasks:
         seeds = sorted({s for (t, _, s) in cells if t == task})
@@ -233,6 +260,8 @@ def late_validation_section(late: dict, tasks: list[str], methods: list[str]) ->
     gaps = [[t, *(_gap(vs[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
     per_pair = ([v["mean"] for t in tasks if (v := vs[b].get(t, {}).get(m))] for m, b in pairs)
     gaps.append(["mean over tasks", *(over_tasks(d, len(tasks), _signed) for d in per_pair)])
+    pooled = pooled_row(vs, tasks, pairs)
+    gaps += [pooled] * (pooled is not None)
     intro = (
         f"## A second reading: validation success averaged over steps ≥ {late['from_step']} (not the paper's protocol)"
     )
@@ -246,6 +275,7 @@ def late_validation_section(late: dict, tasks: list[str], methods: list[str]) ->
     if pairs:
         lines += ["", "Gaps paired by training seed on it (points: mean ± se over seeds (seeds)):", ""]
         lines += _table(["task", *(f"{m} − {b}" for m, b in pairs)], gaps)
+        lines += ["", POOLED_NOTE] * (pooled is not None)
     return lines
 
 

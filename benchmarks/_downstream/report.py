@@ -114,6 +114,19 @@ def paired(success: dict, seeds_of: dict, episodes: int, base: str = "none") -> 
     return out
 
 
+def paired_tests(gaps: list[float]) -> dict:
+    """Two-sided tests of a zero mean gap over independent pairs. Both, because the gaps are few and their
+    distribution unknown: the t-test assumes normal gaps, Wilcoxon only symmetric ones (ties at 0 dropped)."""
+    from scipy import stats
+
+    wins, losses = sum(g > 0 for g in gaps), sum(g < 0 for g in gaps)
+    out = {"n": len(gaps), "mean": statistics.mean(gaps), "wins": wins, "losses": losses}
+    out["ties"] = len(gaps) - wins - losses
+    out["t_p"] = float(stats.ttest_1samp(gaps, 0.0).pvalue) if len(gaps) > 1 and len(set(gaps)) > 1 else None
+    out["wilcoxon_p"] = float(stats.wilcoxon(gaps).pvalue) if wins + losses > 0 else None
+    return out
+
+
 def late_validation(cells: list[dict], steps: int, val_episodes: int) -> dict:
     """Each run's validation success averaged over its checkpoints in the second half of training, and the gaps
     paired by seed on it: a second reading of the same runs, not the paper's protocol.
