@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, table, write_result  # noqa: E402
-from _downstream.markdown import p_text  # noqa: E402
+from _downstream.markdown import p_text, tally_text  # noqa: E402
 from _downstream.report import paired, paired_tests  # noqa: E402
 
 Z = 1.959964 + 0.841621  # two-sided α = 0.05, power 0.8
@@ -87,8 +87,8 @@ def main(argv: list[str] | None = None) -> int:
             if len(gaps) < 2:
                 continue
             t = tests[f"{config}:{_key(late, other)}"] = paired_tests(gaps)
-            wlt, ps = f"{t['wins']} / {t['losses']} / {t['ties']}", (p_text(t["t_p"]), p_text(t["wilcoxon_p"]))
-            rows.append([config, _label(late, other), t["n"], f"{t['mean']:+.1f}", wlt, *ps])
+            ps = p_text(t["t_p"]), p_text(t["wilcoxon_p"])
+            rows.append([config, _label(late, other), t["n"], f"{t['mean']:+.1f}", tally_text(t), *ps])
     print()
     print(table(rows, ["config", "gap", "pairs", "mean", "dcoda ahead / behind / level", "p (t)", "p (Wilcoxon)"]))
     print("p: two-sided, gap = 0, over the config's (task, seed) pairs pooled; configs share runs, so test one")

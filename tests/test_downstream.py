@@ -774,3 +774,32 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     assert f"{task} / dmd seeds 1, 2" in todo and "dmd_renoise" not in todo
     assert probes == f"Probes not run for: {task} / dmd_renoise seeds 1, 2."
     assert lines.index(todo) < lines.index(probes)
+
+
+def test_the_page_reads_the_image_sources_against_the_oracle(tmp_path):
+    """With ``oracle`` cells the page pairs each of the issue's image sources with it (same perturbed poses,
+    states and actions, only the pixels differ), so the docs need not compute "dcoda − oracle" by hand; a
+    variant with its own perturbations (``dcoda_k2``) is not paired with it."""
+    ds = _load()
+    configs = _part("configs")
+    cells = _part("cells")
+    ledger, task = tmp_path / "cells" / "cpu64val", "coordinated_lift_ball"
+    cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
+    measured = {("none", 0): 0.20, ("none", 1): 0.30, ("dcoda", 0): 0.36, ("dcoda", 1): 0.40}
+    measured |= {("oracle", 0): 0.30, ("oracle", 1): 0.46, ("identity", 0): 0.24, ("dcoda_k2", 0): 0.5}
+    for (method, seed), rate in measured.items():
+        f = cells.ledger_file(ledger, task, method, seed)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        res = {"settings": configs.cell_settings(cfg, task, method, seed), "success_rate": rate, "n_episodes": 50}
+        f.write_text(json.dumps(res))
+    results = tmp_path / "d.json"
+    args = ["--config", "cpu64val", "--work-dir", str(tmp_path / "w"), "--results", str(results), "--plot", ""]
+    assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
+    lines = results.with_suffix(".md").read_text().splitlines()
+    header = next(r for r in lines if r.startswith("| task | dcoda − none"))
+    columns = header.rstrip(" |").split(" | ")[1:]
+    assert columns[-2:] == ["dcoda − oracle", "identity − oracle"] and "dcoda_k2 − oracle" not in columns
+    row = lines[lines.index(header) + 2].rstrip(" |").split(" | ")
+    assert row[0] == f"| {task}" and row[-2:] == ["+0.0 ± 6.0 (2)", "−6.0 (1)"]  # +6 and −6; 24 − 30
+    pooled = next(r for r in lines[lines.index(header) :] if r.startswith("| pooled |"))
+    assert pooled.rstrip(" |").split(" | ")[-2] == "1 / 1 / 0; p 1.000 / 1.000"

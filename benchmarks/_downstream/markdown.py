@@ -49,6 +49,11 @@ def p_text(x: float | None) -> str:
     return "—" if x is None else f"{x:.3f}"
 
 
+def tally_text(tests: dict) -> str:
+    """``paired_tests``' count of pairs the first method is ahead / behind / level in, as every table prints it."""
+    return f"{tests['wins']} / {tests['losses']} / {tests['ties']}"
+
+
 POOLED_NOTE = (
     "Pooled: every (task, seed) pair of the gap, the first method ahead / behind / level, and two-sided p of a "
     "zero gap (paired t / Wilcoxon signed-rank); the page reads several gaps on two readings, so take p as rough."
@@ -65,17 +70,24 @@ def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list
             cells.append("—")
             continue
         r = paired_tests(diffs)
-        cells.append(f"{r['wins']} / {r['losses']} / {r['ties']}; p {p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}")
+        cells.append(f"{tally_text(r)}; p {p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}")
     return None if all(c == "—" for c in cells) else ["pooled", *cells]
 
 
+ORACLE_PEERS = ("dcoda", "dmd", "identity", "warp")
+
+
 def comparisons(methods: list[str]) -> list[tuple[str, str]]:
-    """(method, base) pairs the page reports: every method against ``none``, and each ``dcoda`` variant against
-    its ``dmd`` twin (``dcoda_t3`` with ``dmd_t3``): the issue's two halves, also for the variants."""
+    """(method, base) pairs the page reports: every method against ``none``, each ``dcoda`` variant against
+    its ``dmd`` twin (``dcoda_t3`` with ``dmd_t3``): the issue's two halves, also for the variants; and each of
+    the issue's image sources against ``oracle`` (the true views at the same perturbed poses, states and
+    actions), which says how much of a gap over ``none`` is the pixels rather than the relabelled states."""
     pairs = [(m, "none") for m in methods if m != "none"] if "none" in methods else []
     for m in methods:
         if m.startswith("dcoda") and (twin := "dmd" + m[len("dcoda") :]) in methods:
             pairs.append((m, twin))
+    if "oracle" in methods:  # only the default variants share the oracle's perturbations
+        pairs += [(m, "oracle") for m in methods if m in ORACLE_PEERS]
     return pairs
 
 
@@ -260,7 +272,7 @@ def late_validation_section(late: dict, tasks: list[str], methods: list[str]) ->
     gaps = [[t, *(_gap(vs[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
     per_pair = ([v["mean"] for t in tasks if (v := vs[b].get(t, {}).get(m))] for m, b in pairs)
     gaps.append(["mean over tasks", *(over_tasks(d, len(tasks), _signed) for d in per_pair)])
-    pooled = pooled_row(vs, tasks, pairs)
+    pooled = pooled_row(vs, tasks, pairs) if pairs else None
     gaps += [pooled] * (pooled is not None)
     intro = (
         f"## A second reading: validation success averaged over steps ≥ {late['from_step']} (not the paper's protocol)"
