@@ -35,7 +35,7 @@ from _downstream.runner import content_digests  # noqa: E402
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _episodes(root: Path) -> tuple[list[str], dict[int, dict[str, np.ndarray]]]:
+def load_episodes(root: Path) -> tuple[list[str], dict[int, dict[str, np.ndarray]]]:
     """The wrist cameras' names and every episode's wrist frames (uint8) and state, by the project's reader."""
     from lerobot_dcoda.dataset.reader import SourceDataset
 
@@ -92,8 +92,8 @@ def twin_map(provenance: Path) -> tuple[dict[int, int], set[int], int]:
 
 def measure(source: Path, sets: dict[str, tuple[Path, Path]]) -> dict:
     """Pixel and state differences of augmented sets (name → (pixels root, provenance root)) from one source."""
-    cameras, src = _episodes(source)
-    loaded = {name: (_episodes(pix)[1], *twin_map(prov)) for name, (pix, prov) in sets.items()}
+    cameras, src = load_episodes(source)
+    loaded = {name: (load_episodes(pix)[1], *twin_map(prov)) for name, (pix, prov) in sets.items()}
     layouts = {name: (sorted(twins.items()), sorted(orig)) for name, (_, twins, orig, _) in loaded.items()}
     if len({json.dumps(v) for v in layouts.values()}) != 1:
         raise ValueError("the sets do not hold the same episodes (original and twin): augment them from one source")

@@ -81,7 +81,7 @@ def test_detail_tells_a_blurrier_set_from_a_noisier_one(two_sets):
     import numpy as np
 
     source, roots = two_sets
-    cams, eps = augmented_sets._episodes(source)
+    cams, eps = augmented_sets.load_episodes(source)
     frames = np.concatenate([e[cams[0]] for e in eps.values()])
     base = augmented_sets.detail(frames)
     blurred = np.stack([cv2.GaussianBlur(f, (5, 5), 1.0) for f in frames])
