@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import statistics
 
-from .configs import ISSUE_METHODS
+from .configs import ISSUE_METHODS, SYNTHESIZERS
 from .report import mean_sd, over_tasks, paired, paired_tests, task_means
 
 
@@ -74,9 +74,6 @@ def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list
     return None if all(c == "—" for c in cells) else ["pooled", *cells]
 
 
-ORACLE_PEERS = ("dcoda", "dmd", "identity", "warp")
-
-
 def comparisons(methods: list[str]) -> list[tuple[str, str]]:
     """(method, base) pairs the page reports: every method against ``none``, each ``dcoda`` variant against
     its ``dmd`` twin (``dcoda_t3`` with ``dmd_t3``): the issue's two halves, also for the variants; and each of
@@ -87,7 +84,7 @@ def comparisons(methods: list[str]) -> list[tuple[str, str]]:
         if m.startswith("dcoda") and (twin := "dmd" + m[len("dcoda") :]) in methods:
             pairs.append((m, twin))
     if "oracle" in methods:  # only the default variants share the oracle's perturbations
-        pairs += [(m, "oracle") for m in methods if m in ORACLE_PEERS]
+        pairs += [(m, "oracle") for m in methods if m in SYNTHESIZERS and m != "oracle"]
     return pairs
 
 
@@ -272,7 +269,7 @@ def late_validation_section(late: dict, tasks: list[str], methods: list[str]) ->
     gaps = [[t, *(_gap(vs[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
     per_pair = ([v["mean"] for t in tasks if (v := vs[b].get(t, {}).get(m))] for m, b in pairs)
     gaps.append(["mean over tasks", *(over_tasks(d, len(tasks), _signed) for d in per_pair)])
-    pooled = pooled_row(vs, tasks, pairs) if pairs else None
+    pooled = pooled_row(vs, tasks, pairs)
     gaps += [pooled] * (pooled is not None)
     intro = (
         f"## A second reading: validation success averaged over steps ≥ {late['from_step']} (not the paper's protocol)"
