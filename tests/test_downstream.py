@@ -44,6 +44,16 @@ def _part(name: str):
     return importlib.import_module(f"_downstream.{name}")
 
 
+def _write_cell(ledger: Path, cfg, task: str, method: str, seed: int, rate: float, **extra) -> Path:
+    """A finished cell as the harness writes it into a ledger: the config's own settings for the cell (so it
+    counts), its test success over 50 episodes, and whatever else a test needs (``extra`` replaces keys)."""
+    f = _part("cells").ledger_file(ledger, task, method, seed)
+    f.parent.mkdir(parents=True, exist_ok=True)
+    res = {"settings": _part("configs").cell_settings(cfg, task, method, seed), "success_rate": rate}
+    f.write_text(json.dumps({**res, "n_episodes": 50, **extra}))
+    return f
+
+
 TINY = [
     "--config", "cpu", "--tasks", "coordinated_lift_ball", "--methods", "none,identity", "--seeds", "0",
     "--demos", "2", "--steps", "5", "--save-freq", "5", "--batch-size", "2", "--eval-episodes", "1",
@@ -283,8 +293,6 @@ def test_partial_results_are_reported(tmp_path, capsys):
 def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
     """A run of one cell ends by writing the summary: it must keep the cells other runs measured."""
     ds = _load()
-    configs = _part("configs")
-    cells = _part("cells")
     report = _part("report")
     work, ledger = tmp_path / "work", tmp_path / "downstream_cells" / "cpu"
     full = ds.make_config(ds.build_parser().parse_args([]))
@@ -293,10 +301,7 @@ def test_a_narrow_run_reports_every_cell_in_the_ledger(tmp_path):
         ("coordinated_lift_tray", "dcoda", 3, 0.6),
         ("coordinated_lift_tray", "duplicate", 1, 0.1),
     ):
-        f = cells.ledger_file(ledger, task, method, seed)
-        f.parent.mkdir(parents=True, exist_ok=True)
-        res = {"settings": configs.cell_settings(full, task, method, seed), "success_rate": rate, "n_episodes": 50}
-        f.write_text(json.dumps(res))
+        _write_cell(ledger, full, task, method, seed, rate)
     narrow = ds.make_config(ds.build_parser().parse_args(["--tasks", "coordinated_lift_ball", "--methods", "none"]))
     cfg = report.widened(narrow, ledger)
     # the config's own tasks, methods and seeds, in its order, and what the ledger adds (duplicate, seed 3)
@@ -329,11 +334,8 @@ def test_a_validation_runs_last_checkpoint_counts_for_the_fixed_budget_config(tm
     fixed = ds.make_config(ds.build_parser().parse_args(fixed_args))
     params = {"source": {"model": "/elsewhere/outputs/downstream/cpu64val/coordinated_lift_ball/models/dcoda"}}
 
-    def ledger_cell(config, cfg, method, seed, rate, last=None, settings=None):
-        f = cells.ledger_file(root / config, task, method, seed)
-        f.parent.mkdir(parents=True, exist_ok=True)
-        res = {"settings": settings or configs.cell_settings(cfg, task, method, seed), "success_rate": rate}
-        res |= {"n_episodes": 50, "n_success": round(50 * rate), "dataset": f"{task}/policy_view/{method}"}
+    def ledger_cell(config, cfg, method, seed, rate, last=None, **extra):
+        res = {"n_success": round(50 * rate), "dataset": f"{task}/policy_view/{method}"}
         res |= {
             "dataset_marker": {"params": params},
             "final_train_loss": 0.25,
@@ -343,7 +345,7 @@ def test_a_validation_runs_last_checkpoint_counts_for_the_fixed_budget_config(tm
         }
         if last is not None:
             res["selection"] = {"step": 1000, "val_success": {"1000": 0.6, "3000": 0.5}, "last": last}
-        f.write_text(json.dumps(res))
+        _write_cell(root / config, cfg, task, method, seed, rate, **res, **extra)
 
     ledger_cell("cpu64+steps=3000", fixed, "dcoda", 0, 0.46)  # the config's own cell
     ledger_cell(
@@ -705,8 +707,6 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     paired gaps per seed and their mean, the issue's target, and what is not done, all from the ledger (the
     docs cite this page instead of copying numbers by hand)."""
     ds = _load()
-    configs = _part("configs")
-    cells = _part("cells")
     ledger, task = tmp_path / "cells" / "cpu64val", "coordinated_lift_tray"
     cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
     measured = {  # method, seed: test rate, chosen step, last checkpoint's rate
@@ -717,13 +717,10 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
         ("dcoda", 1): (0.46, 2000, 0.28),
     }
     for (method, seed), (rate, step, last) in measured.items():
-        f = cells.ledger_file(ledger, task, method, seed)
-        f.parent.mkdir(parents=True, exist_ok=True)
         lift = {"none": 0.0, "dcoda": 0.1, "dmd": 0.2}[method]  # each method's validation curve its own
         curve = {str(s): 0.05 * (s // 500) + lift for s in range(500, 3001, 500)}
-        res = {"settings": configs.cell_settings(cfg, task, method, seed), "success_rate": rate, "n_episodes": 50}
-        res["selection"] = {"step": step, "val_success": curve, "last": {"step": 3000, "success_rate": last}}
-        f.write_text(json.dumps(res))
+        selection = {"step": step, "val_success": curve, "last": {"step": 3000, "success_rate": last}}
+        _write_cell(ledger, cfg, task, method, seed, rate, selection=selection)
     results = tmp_path / "d.json"
     args = ["--config", "cpu64val", "--work-dir", str(tmp_path / "w"), "--results", str(results), "--plot", ""]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
@@ -764,9 +761,7 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     assert data["late_validation"]["vs"]["none"][task]["dcoda"]["seeds"] == [0, 1]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only", "--markdown", ""]) == 0
     # a probe's unrun seeds go on a line of their own, after the issue's methods' (which they would bury)
-    probe = cells.ledger_file(ledger, task, "dmd_renoise", 0)
-    res = {"settings": configs.cell_settings(cfg, task, "dmd_renoise", 0), "success_rate": 0.3, "n_episodes": 50}
-    probe.write_text(json.dumps(res))
+    _write_cell(ledger, cfg, task, "dmd_renoise", 0, 0.3)
     assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
     lines = results.with_suffix(".md").read_text().splitlines()
     todo = next(r for r in lines if r.startswith("Not done yet: "))
@@ -781,17 +776,12 @@ def test_the_page_reads_the_image_sources_against_the_oracle(tmp_path):
     states and actions, only the pixels differ), so the docs need not compute "dcoda − oracle" by hand; a
     variant with its own perturbations (``dcoda_k2``) is not paired with it."""
     ds = _load()
-    configs = _part("configs")
-    cells = _part("cells")
     ledger, task = tmp_path / "cells" / "cpu64val", "coordinated_lift_ball"
     cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
     measured = {("none", 0): 0.20, ("none", 1): 0.30, ("dcoda", 0): 0.36, ("dcoda", 1): 0.40}
     measured |= {("oracle", 0): 0.30, ("oracle", 1): 0.46, ("identity", 0): 0.24, ("dcoda_k2", 0): 0.5}
     for (method, seed), rate in measured.items():
-        f = cells.ledger_file(ledger, task, method, seed)
-        f.parent.mkdir(parents=True, exist_ok=True)
-        res = {"settings": configs.cell_settings(cfg, task, method, seed), "success_rate": rate, "n_episodes": 50}
-        f.write_text(json.dumps(res))
+        _write_cell(ledger, cfg, task, method, seed, rate)
     results = tmp_path / "d.json"
     args = ["--config", "cpu64val", "--work-dir", str(tmp_path / "w"), "--results", str(results), "--plot", ""]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
