@@ -771,25 +771,40 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     assert lines.index(todo) < lines.index(probes)
 
 
-def test_the_page_reads_the_image_sources_against_the_oracle(tmp_path):
-    """With ``oracle`` cells the page pairs each of the issue's image sources with it (same perturbed poses,
-    states and actions, only the pixels differ), so the docs need not compute "dcoda − oracle" by hand; a
-    variant with its own perturbations (``dcoda_k2``) is not paired with it."""
+def test_the_page_reads_the_image_sources_against_the_controls(tmp_path):
+    """With ``oracle`` or ``duplicate`` cells the page pairs each of the issue's image sources with them, each
+    control in a table of its own after the issue's gaps (the oracle: same perturbed poses, states and actions,
+    only the pixels differ; duplicate: as many frames, nothing relabelled), so the docs need not compute
+    "identity − duplicate" by hand; a variant with its own perturbations (``dcoda_k2``) is not paired with them."""
     ds = _load()
     ledger, task = tmp_path / "cells" / "cpu64val", "coordinated_lift_ball"
     cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
     measured = {("none", 0): 0.20, ("none", 1): 0.30, ("dcoda", 0): 0.36, ("dcoda", 1): 0.40}
     measured |= {("oracle", 0): 0.30, ("oracle", 1): 0.46, ("identity", 0): 0.24, ("dcoda_k2", 0): 0.5}
+    measured |= {("duplicate", 0): 0.22, ("duplicate", 1): 0.26}
     for (method, seed), rate in measured.items():
         _write_cell(ledger, cfg, task, method, seed, rate)
     results = tmp_path / "d.json"
     args = ["--config", "cpu64val", "--work-dir", str(tmp_path / "w"), "--results", str(results), "--plot", ""]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
     lines = results.with_suffix(".md").read_text().splitlines()
-    header = next(r for r in lines if r.startswith("| task | dcoda − none"))
-    columns = header.rstrip(" |").split(" | ")[1:]
-    assert columns[-2:] == ["dcoda − oracle", "identity − oracle"] and "dcoda_k2 − oracle" not in columns
-    row = lines[lines.index(header) + 2].rstrip(" |").split(" | ")
-    assert row[0] == f"| {task}" and row[-2:] == ["+0.0 ± 6.0 (2)", "−6.0 (1)"]  # +6 and −6; 24 − 30
-    pooled = next(r for r in lines[lines.index(header) :] if r.startswith("| pooled |"))
-    assert pooled.rstrip(" |").split(" | ")[-2] == "1 / 1 / 0; p 1.000 / 1.000"
+
+    def table(first: str) -> tuple[list[str], list[str], list[str]]:
+        """The columns, the task's row and the pooled row of the gap table whose first gap is ``first``."""
+        at = next(i for i, r in enumerate(lines) if r.startswith(f"| task | {first} |"))
+        body = [r.rstrip(" |").split(" | ") for r in lines[at + 2 :]]
+        body = body[: next(i for i, r in enumerate(body) if not r[0].startswith("|"))]
+        return lines[at].rstrip(" |").split(" | ")[1:], body[0], next(r for r in body if r[0] == "| pooled")
+
+    issue, _, _ = table("dcoda − none")
+    assert "dcoda − oracle" not in issue and "duplicate − none" in issue and "identity − duplicate" not in issue
+    columns, row, pooled = table("dcoda − oracle")
+    assert columns == ["dcoda − oracle", "identity − oracle"]  # no dcoda_k2 − oracle, no duplicate − oracle
+    assert row == [f"| {task}", "+0.0 ± 6.0 (2)", "−6.0 (1)"]  # +6 and −6; 24 − 30
+    assert pooled[1] == "1 / 1 / 0; p 1.000 / 1.000"
+    columns, row, _ = table("dcoda − duplicate")
+    assert columns == ["dcoda − duplicate", "identity − duplicate", "oracle − duplicate"]
+    assert row[1:] == ["+14.0 ± 0.0 (2)", "+2.0 (1)", "+14.0 ± 6.0 (2)"]  # 36 − 22, 40 − 26; 24 − 22; 8, 20
+    assert lines.index("Against `duplicate` (" + _part("markdown").CONTROLS["duplicate"] + "):") > 0
+    per_seed = next(r for r in lines if r.startswith("| seed | none |"))
+    assert "dcoda − oracle" in per_seed and "dcoda − duplicate" not in per_seed

@@ -74,18 +74,49 @@ def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list
     return None if all(c == "—" for c in cells) else ["pooled", *cells]
 
 
-def comparisons(methods: list[str]) -> list[tuple[str, str]]:
-    """(method, base) pairs the page reports: every method against ``none``, each ``dcoda`` variant against
-    its ``dmd`` twin (``dcoda_t3`` with ``dmd_t3``): the issue's two halves, also for the variants; and each of
-    the issue's image sources against ``oracle`` (the true views at the same perturbed poses, states and
-    actions), which says how much of a gap over ``none`` is the pixels rather than the relabelled states."""
-    pairs = [(m, "none") for m in methods if m != "none"] if "none" in methods else []
+# Controls the image sources are also read against, each in a table of its own (one wide table stopped being
+# readable at 15 columns): what each says about a gap over none.
+CONTROLS = {
+    "oracle": "the true views at the same perturbed poses, states and actions: how much of a gap is the pixels",
+    "duplicate": "the demos twice over, nothing relabelled: as many frames, so what is left is the relabelling",
+}
+
+
+def comparison_groups(methods: list[str]) -> list[tuple[str | None, list[tuple[str, str]]]]:
+    """The page's (method, base) pairs in tables: first the issue's two halves, every method against ``none``
+    and each ``dcoda`` variant against its ``dmd`` twin (``dcoda_t3`` with ``dmd_t3``); then, per control that
+    ran, the issue's image sources against it (titled by what the control isolates). Only the default
+    variants share the controls' perturbations and frame count, so only they are paired with them."""
+    main = [(m, "none") for m in methods if m != "none"] if "none" in methods else []
     for m in methods:
         if m.startswith("dcoda") and (twin := "dmd" + m[len("dcoda") :]) in methods:
-            pairs.append((m, twin))
-    if "oracle" in methods:  # only the default variants share the oracle's perturbations
-        pairs += [(m, "oracle") for m in methods if m in SYNTHESIZERS and m != "oracle"]
-    return pairs
+            main.append((m, twin))
+    groups: list[tuple[str | None, list[tuple[str, str]]]] = [(None, main)] if main else []
+    for base, why in CONTROLS.items():
+        if base in methods and (pairs := [(m, base) for m in methods if m in SYNTHESIZERS and m != base]):
+            groups.append((f"Against `{base}` ({why})", pairs))
+    return groups
+
+
+def comparisons(methods: list[str]) -> list[tuple[str, str]]:
+    """Every pair the page reports, in its tables' order."""
+    return [pair for _, pairs in comparison_groups(methods) for pair in pairs]
+
+
+def _gap_tables(vs: dict, tasks: list[str], methods: list[str], means: bool = False) -> list[str]:
+    """One table per comparison group, each with its pooled row (and, with ``means``, its mean over tasks)."""
+    lines: list[str] = []
+    for title, pairs in comparison_groups(methods):
+        rows = [[t, *(_gap(vs[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
+        if means:
+            per_pair = ([v["mean"] for t in tasks if (v := vs[b].get(t, {}).get(m))] for m, b in pairs)
+            rows.append(["mean over tasks", *(over_tasks(d, len(tasks), _signed) for d in per_pair)])
+        pooled = pooled_row(vs, tasks, pairs)
+        lines += [""] + ([f"{title}:", ""] if title else [])
+        lines += _table(["task", *(f"{m} − {b}" for m, b in pairs)], rows + [pooled] * (pooled is not None))
+    if any(pooled_row(vs, tasks, pairs) for _, pairs in comparison_groups(methods)):
+        lines += ["", POOLED_NOTE]
+    return lines
 
 
 def cell_text(cell: dict) -> str:
@@ -113,7 +144,8 @@ def markdown(payload: dict, name: str) -> str:
     methods = [m for m in payload["methods"] if any(m == cm for _, cm, _ in cells)]
     tasks = [t for t in payload["tasks"] if any(t == ct for ct, _, _ in cells)]
     pairs = comparisons(methods)
-    per_seed_pairs = [(m, b) for m, b in pairs if m.startswith("dcoda")]  # the issue's two gaps, and variants'
+    # the issue's two gaps, the variants' and the pixels' share (against the oracle), seed by seed
+    per_seed_pairs = [(m, b) for m, b in pairs if m.startswith("dcoda") and b != "duplicate"]
 
     gaps = {base: paired(success, seeds_of, episodes, base=base) for base in {b for _, b in pairs}}
     lines = [
@@ -167,13 +199,8 @@ def markdown(payload: dict, name: str) -> str:
             "",
             "Cells of one seed share the ACT seed and the evaluation episodes; the binomial noise of one "
             f"{episodes}-episode cell alone is up to ±{100 * (0.25 / episodes) ** 0.5:.1f} points.",
-            "",
         ]
-        header = ["task", *(f"{m} − {b}" for m, b in pairs)]
-        rows = [[t, *(_gap(gaps[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
-        pooled = pooled_row(gaps, tasks, pairs)
-        lines += _table(header, rows + [pooled] * (pooled is not None))
-        lines += ["", POOLED_NOTE] * (pooled is not None)
+        lines += _gap_tables(gaps, tasks, methods)
 
     for task in tasks:
         seeds = sorted({s for (t, _, s) in cells if t == task})
@@ -266,11 +293,6 @@ def late_validation_section(late: dict, tasks: list[str], methods: list[str]) ->
     vs = {b: paired(success, seeds_of, late["val_episodes"], base=b) for b in {b for _, b in pairs}}
     means = [[t, *(_mean_cell(success.get(t, {}).get(m, [])) for m in methods)] for t in tasks]
     means.append(["mean over tasks", *task_means(success, tasks, methods)])
-    gaps = [[t, *(_gap(vs[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
-    per_pair = ([v["mean"] for t in tasks if (v := vs[b].get(t, {}).get(m))] for m, b in pairs)
-    gaps.append(["mean over tasks", *(over_tasks(d, len(tasks), _signed) for d in per_pair)])
-    pooled = pooled_row(vs, tasks, pairs)
-    gaps += [pooled] * (pooled is not None)
     intro = (
         f"## A second reading: validation success averaged over steps ≥ {late['from_step']} (not the paper's protocol)"
     )
@@ -282,9 +304,8 @@ def late_validation_section(late: dict, tasks: list[str], methods: list[str]) ->
     )
     lines = ["", intro, "", why, "", *_table(["task", *methods], means)]
     if pairs:
-        lines += ["", "Gaps paired by training seed on it (points: mean ± se over seeds (seeds)):", ""]
-        lines += _table(["task", *(f"{m} − {b}" for m, b in pairs)], gaps)
-        lines += ["", POOLED_NOTE] * (pooled is not None)
+        lines += ["", "Gaps paired by training seed on it (points: mean ± se over seeds (seeds)):"]
+        lines += _gap_tables(vs, tasks, methods, means=True)
     return lines
 
 
