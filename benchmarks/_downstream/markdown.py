@@ -106,17 +106,18 @@ def comparisons(methods: list[str]) -> list[tuple[str, str]]:
 def _gap_tables(vs: dict, tasks: list[str], methods: list[str], means: bool = False) -> list[str]:
     """One table per comparison group, each with its pooled row (and, with ``means``, its mean over tasks)."""
     lines: list[str] = []
+    any_pooled = False
     for title, pairs in comparison_groups(methods):
         rows = [[t, *(_gap(vs[b].get(t, {}).get(m)) for m, b in pairs)] for t in tasks]
         if means:
             per_pair = ([v["mean"] for t in tasks if (v := vs[b].get(t, {}).get(m))] for m, b in pairs)
             rows.append(["mean over tasks", *(over_tasks(d, len(tasks), _signed) for d in per_pair)])
-        pooled = pooled_row(vs, tasks, pairs)
+        if (pooled := pooled_row(vs, tasks, pairs)) is not None:
+            rows.append(pooled)
+            any_pooled = True
         lines += [""] + ([f"{title}:", ""] if title else [])
-        lines += _table(["task", *(f"{m} − {b}" for m, b in pairs)], rows + [pooled] * (pooled is not None))
-    if any(pooled_row(vs, tasks, pairs) for _, pairs in comparison_groups(methods)):
-        lines += ["", POOLED_NOTE]
-    return lines
+        lines += _table(["task", *(f"{m} − {b}" for m, b in pairs)], rows)
+    return lines + ["", POOLED_NOTE] * any_pooled
 
 
 def cell_text(cell: dict) -> str:
