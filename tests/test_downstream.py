@@ -808,3 +808,41 @@ def test_the_page_reads_the_image_sources_against_the_controls(tmp_path):
     assert lines.index("Against `duplicate` (" + _part("markdown").CONTROLS["duplicate"] + "):") > 0
     per_seed = next(r for r in lines if r.startswith("| seed | none |"))
     assert "dcoda − oracle" in per_seed and "dcoda − duplicate" not in per_seed
+
+
+def test_the_page_pools_the_pairs_from_one_host_type_apart(tmp_path):
+    """Cells of one seed trained on two CPU types are two policies even with every setting equal, so the page
+    pools, apart, only the pairs whose two cells ran on one host type: a microcode update does not split a
+    host type, another CPU model or SIMD level does, and a cell without the record is left out."""
+    ds = _load()
+    ledger, task = tmp_path / "cells" / "cpu64val", "coordinated_lift_ball"
+    cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
+
+    def machine(family: str, simd: str = "AVX512", microcode: str = "0x1") -> dict:
+        cpu_id = {"cpu family": family, "model": "2", "stepping": "1", "microcode": microcode}
+        return {"machine": {"cpu_id": cpu_id | {"torch_capability": simd}}}
+
+    def curve(late: float) -> dict:  # validation: 0.0 early (not read), ``late`` at both late checkpoints
+        return {"selection": {"step": 1500, "val_success": {"500": 0.0, "1500": late, "3000": late}}}
+
+    cells = {
+        ("none", 0): (0.20, machine("26"), 0.10), ("dcoda", 0): (0.30, machine("26"), 0.30),  # same: +10 / +20
+        ("none", 1): (0.20, machine("26"), 0.10), ("dcoda", 1): (0.60, machine("23"), 0.90),  # other CPU: out
+        ("none", 2): (0.20, machine("26"), 0.10), ("dcoda", 2): (0.60, machine("26", "AVX2"), 0.9),  # other SIMD
+        ("none", 3): (0.40, {}, 0.10), ("dcoda", 3): (0.60, machine("26"), 0.90),  # no record: out
+        ("none", 4): (0.40, machine("26", microcode="0x1"), 0.20),
+        ("dcoda", 4): (0.44, machine("26", microcode="0x2"), 0.25),  # a microcode update: in, +4 / +5
+    }  # fmt: skip
+    for (method, seed), (rate, extra, late) in cells.items():
+        _write_cell(ledger, cfg, task, method, seed, rate, **extra, **curve(late))
+    results = tmp_path / "d.json"
+    args = ["--config", "cpu64val", "--work-dir", str(tmp_path / "w"), "--results", str(results), "--plot", ""]
+    assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
+    lines = results.with_suffix(".md").read_text().splitlines()
+    at = lines.index("## Same host type only")
+    header = next(r for r in lines[at:] if r.startswith("| gap |")).strip("| ").split(" | ")
+    assert header[:3] == ["gap", "same-host pairs", "test: mean"] and header[5].startswith("late")
+    row = next(r for r in lines[at:] if r.startswith("| dcoda − none |")).strip("| ").split(" | ")
+    # test: +10, +4 (mean +7, 2 / 0; t on 1 df: 7 / 3 = 2.33, p 0.258); late: +20, +5 (mean +12.5)
+    assert row[1:4] == ["2 of 5", "+7.0", "2 / 0 / 0"] and row[4].startswith("0.258 / ")
+    assert row[5:7] == ["+12.5", "2 / 0 / 0"]

@@ -240,6 +240,7 @@ def markdown(payload: dict, name: str) -> str:
             lines += _table(["seed", *methods], rows)
     lines += choice_gains(cells, methods)
     lines += late_validation_section(payload.get("late_validation") or {}, tasks, methods)
+    lines += same_host_section(payload, tasks, methods)
     missing: dict[tuple[str, str], list[int]] = {}
     for c in payload.get("missing", []):
         if c["task"] in tasks and c["method"] in methods:
@@ -308,6 +309,70 @@ def late_validation_section(late: dict, tasks: list[str], methods: list[str]) ->
         lines += ["", "Gaps paired by training seed on it (points: mean ± se over seeds (seeds)):"]
         lines += _gap_tables(vs, tasks, methods, means=True)
     return lines
+
+
+def host_of(cell: dict) -> tuple | None:
+    """The host type a cell trained on: its CPU (family, model, stepping) and the SIMD kernels torch ran, from
+    the ledger's ``machine.cpu_id`` (microcode left out: an update does not change float results). None where
+    the cell predates that record."""
+    cpu = (cell.get("machine") or {}).get("cpu_id")
+    if not cpu:
+        return None
+    return tuple((k, cpu.get(k)) for k in ("cpu family", "model", "stepping", "torch_capability"))
+
+
+def same_host_gaps(success: dict, seeds_of: dict, hosts: dict, tasks: list[str], m: str, b: str) -> tuple[list, int]:
+    """``m − b`` in points over every (task, seed) pair whose two cells ran on one host type, and how many
+    pairs there are at all (the same-host ones are a subset the reader should see the size of)."""
+    diffs, total = [], 0
+    for t in tasks:
+        own = dict(zip(seeds_of.get(t, {}).get(m, []), success.get(t, {}).get(m, []), strict=True))
+        ref = dict(zip(seeds_of.get(t, {}).get(b, []), success.get(t, {}).get(b, []), strict=True))
+        for s in sorted(own.keys() & ref.keys()):
+            total += 1
+            if (h := hosts.get((t, m, s))) is not None and h == hosts.get((t, b, s)):
+                diffs.append(100 * (own[s] - ref[s]))
+    return diffs, total
+
+
+def same_host_section(payload: dict, tasks: list[str], methods: list[str]) -> list[str]:
+    """The page's gaps pooled over the pairs whose two cells ran on the same host type, on both readings.
+
+    Why: training is deterministic on one host, but the same cell trained on another CPU type (other SIMD
+    kernels, other float rounding) is another policy, and the ledger's cells ran on several types over the
+    sittings; a rerun of none's own data on a new host type gained ~10 points on the old none cells. A pair
+    from one host type carries no such bias, so these rows are the comparison's cleanest, if smaller, reading.
+    """
+    hosts = {(c["task"], c["method"], c["seed"]): host_of(c) for c in payload["cells"]}
+    late = payload.get("late_validation") or {}
+    readings = [(payload["success"], payload["success_seeds"])]
+    readings += [(late["success"], late["success_seeds"])] if late else []
+    rows = []
+    for m, b in comparisons(methods):
+        diffs, total = same_host_gaps(*readings[0], hosts, tasks, m, b)
+        if not diffs:
+            continue
+        row = [f"{m} − {b}", f"{len(diffs)} of {total}"]
+        for success, seeds_of in readings:
+            d, _ = same_host_gaps(success, seeds_of, hosts, tasks, m, b)
+            if not d:
+                row += ["—", "—", "—"]
+                continue
+            r = paired_tests(d)
+            row += [_signed(r["mean"]), tally_text(r), f"{p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}"]
+        rows.append(row)
+    if not rows:
+        return []
+    header = ["gap", "same-host pairs", "test: mean", "ahead / behind / level", "p (t / Wilcoxon)"]
+    if late:
+        header += [f"late (steps ≥ {late['from_step']}): mean", "ahead / behind / level", "p (t / Wilcoxon)"]
+    why = (
+        "The page's gaps over the (task, seed) pairs whose two cells trained on one host type (the ledger's "
+        "`machine.cpu_id`: CPU family, model, stepping and torch's SIMD level; cells from before it was recorded "
+        "are left out). Training is deterministic on one host type, not across them: the same cell trained on "
+        "another CPU is another policy, so a pair across host types carries the hosts' difference too."
+    )
+    return ["", "## Same host type only", "", why, "", *_table(header, rows)]
 
 
 def _rel(path: str) -> str:
