@@ -349,12 +349,12 @@ def same_host_section(payload: dict, tasks: list[str], methods: list[str]) -> li
     readings += [(late["success"], late["success_seeds"])] if late else []
     rows = []
     for m, b in comparisons(methods):
-        diffs, total = same_host_gaps(*readings[0], hosts, tasks, m, b)
+        per_reading = [same_host_gaps(success, seeds_of, hosts, tasks, m, b) for success, seeds_of in readings]
+        (diffs, total), *_ = per_reading
         if not diffs:
             continue
         row = [f"{m} − {b}", f"{len(diffs)} of {total}"]
-        for success, seeds_of in readings:
-            d, _ = same_host_gaps(success, seeds_of, hosts, tasks, m, b)
+        for d, _ in per_reading:
             if not d:
                 row += ["—", "—", "—"]
                 continue
