@@ -240,7 +240,7 @@ def markdown(payload: dict, name: str) -> str:
             lines += _table(["seed", *methods], rows)
     lines += choice_gains(cells, methods)
     lines += late_validation_section(payload.get("late_validation") or {}, tasks, methods)
-    lines += same_host_section(payload, tasks, methods)
+    lines += same_host_section(payload, gaps, tasks, methods)
     missing: dict[tuple[str, str], list[int]] = {}
     for c in payload.get("missing", []):
         if c["task"] in tasks and c["method"] in methods:
@@ -321,35 +321,38 @@ def host_of(cell: dict) -> tuple | None:
     return tuple((k, cpu.get(k)) for k in ("cpu family", "model", "stepping", "torch_capability"))
 
 
-def same_host_gaps(success: dict, seeds_of: dict, hosts: dict, tasks: list[str], m: str, b: str) -> tuple[list, int]:
-    """``m − b`` in points over every (task, seed) pair whose two cells ran on one host type, and how many
-    pairs there are at all (the same-host ones are a subset the reader should see the size of)."""
+def same_host_gaps(vs: dict, hosts: dict, tasks: list[str], m: str, b: str) -> tuple[list, int]:
+    """``m − b`` in points over the pairs of ``vs`` (``paired``'s, against ``b``) whose two cells ran on one host
+    type, and how many pairs there are at all (the same-host ones are a subset the reader should see the size of)."""
     diffs, total = [], 0
     for t in tasks:
-        own = dict(zip(seeds_of.get(t, {}).get(m, []), success.get(t, {}).get(m, []), strict=True))
-        ref = dict(zip(seeds_of.get(t, {}).get(b, []), success.get(t, {}).get(b, []), strict=True))
-        for s in sorted(own.keys() & ref.keys()):
-            total += 1
+        if (v := vs.get(t, {}).get(m)) is None:
+            continue
+        total += len(v["seeds"])
+        for s, d in zip(v["seeds"], v["diff"], strict=True):
             if (h := hosts.get((t, m, s))) is not None and h == hosts.get((t, b, s)):
-                diffs.append(100 * (own[s] - ref[s]))
+                diffs.append(d)
     return diffs, total
 
 
-def same_host_section(payload: dict, tasks: list[str], methods: list[str]) -> list[str]:
-    """The page's gaps pooled over the pairs whose two cells ran on the same host type, on both readings.
+def same_host_section(payload: dict, gaps: dict, tasks: list[str], methods: list[str]) -> list[str]:
+    """The page's gaps (``gaps``: its test-success ``paired`` per base) pooled over the pairs whose two cells
+    ran on the same host type, on both readings.
 
     Why: training is deterministic on one host, but the same cell trained on another CPU type (other SIMD
     kernels, other float rounding) is another policy, and the ledger's cells ran on several types over the
-    sittings; a rerun of none's own data on a new host type gained ~10 points on the old none cells. A pair
-    from one host type carries no such bias, so these rows are the comparison's cleanest, if smaller, reading.
+    sittings. A pair from one host type carries no such difference, so these rows are the comparison's
+    cleanest, if smaller, reading.
     """
     hosts = {(c["task"], c["method"], c["seed"]): host_of(c) for c in payload["cells"]}
     late = payload.get("late_validation") or {}
-    readings = [(payload["success"], payload["success_seeds"])]
-    readings += [(late["success"], late["success_seeds"])] if late else []
+    readings = [gaps]
+    if late:
+        su, se = late["success"], late["success_seeds"]
+        readings.append({b: paired(su, se, late["val_episodes"], base=b) for b in gaps})
     rows = []
     for m, b in comparisons(methods):
-        per_reading = [same_host_gaps(success, seeds_of, hosts, tasks, m, b) for success, seeds_of in readings]
+        per_reading = [same_host_gaps(vs[b], hosts, tasks, m, b) for vs in readings]
         (diffs, total), *_ = per_reading
         if not diffs:
             continue
