@@ -846,3 +846,16 @@ def test_the_page_pools_the_pairs_from_one_host_type_apart(tmp_path):
     # test: +10, +4 (mean +7, 2 / 0; t on 1 df: 7 / 3 = 2.33, p 0.258); late: +20, +5 (mean +12.5)
     assert row[1:4] == ["2 of 5", "+7.0", "2 / 0 / 0"] and row[4].startswith("0.258 / ")
     assert row[5:7] == ["+12.5", "2 / 0 / 0"]
+    # the per-seed table letters each cell's host type (sorted: 23 / AVX512, 26 / AVX2, 26 / AVX512), so a
+    # reader sees which pairs the section above pooled; a microcode update keeps the letter, no record has none
+    at = lines.index(f"## {task}: per seed")
+    table = lines[at + 2 : lines.index("", at + 2)]  # the per-seed table, up to its blank line
+    header = table[0].strip("| ").split(" | ")
+    per_seed = {r.strip("| ").split(" | ")[0]: r.strip("| ").split(" | ") for r in table[2:]}
+    none, dcoda = header.index("none"), header.index("dcoda")
+    assert per_seed["0"][none].endswith("[C]") and per_seed["0"][dcoda].endswith("[C]")
+    assert per_seed["1"][dcoda].endswith("[A]") and per_seed["2"][dcoda].endswith("[B]")
+    assert not per_seed["3"][none].endswith("]") and per_seed["4"][dcoda].endswith("[C]")
+    legend = next(r for r in lines[at:] if r.startswith("Host type each cell trained on"))
+    assert "[A] CPU family 23 model 2 stepping 1 (AVX512); [B] CPU family 26 model 2 stepping 1 (AVX2)" in legend
+    assert legend.endswith("; no letter: not recorded.")

@@ -120,8 +120,9 @@ def _gap_tables(vs: dict, tasks: list[str], methods: list[str], means: bool = Fa
     return lines + ["", POOLED_NOTE] * any_pooled
 
 
-def cell_text(cell: dict) -> str:
-    """A cell's test success, with the checkpoint validation chose and the run's last one where they differ."""
+def cell_text(cell: dict, host: str = "") -> str:
+    """A cell's test success, with the checkpoint validation chose and the run's last one where they differ,
+    and ``host``, the letter of the host type it trained on (where the page has more than one)."""
     text = f"**{_pct(cell['success_rate'])}**"
     sel = cell.get("selection", {})
     notes = []
@@ -132,7 +133,7 @@ def cell_text(cell: dict) -> str:
             notes.append(f"last {_pct(last['success_rate'])}")
     if cell.get("derived_from"):
         notes.append("†")
-    return text + (f" ({'; '.join(notes)})" if notes else "")
+    return text + (f" ({'; '.join(notes)})" if notes else "") + (f" [{host}]" if host else "")
 
 
 def markdown(payload: dict, name: str) -> str:
@@ -149,6 +150,7 @@ def markdown(payload: dict, name: str) -> str:
     per_seed_pairs = [(m, b) for m, b in pairs if m.startswith("dcoda") and b != "duplicate"]
 
     gaps = {base: paired(success, seeds_of, episodes, base=base) for base in {b for _, b in pairs}}
+    letters = host_letters([c for c in payload["cells"] if c["task"] in tasks and c["method"] in methods])
     lines = [
         f"# Downstream benchmark: `{name}` (generated)",
         "",
@@ -210,7 +212,10 @@ def markdown(payload: dict, name: str) -> str:
         lines += ["", f"## {task}: per seed", ""]
         rows = []
         for s in seeds:
-            row = [s, *(cell_text(cells[(task, m, s)]) if (task, m, s) in cells else "—" for m in methods)]
+            row = [s]
+            for m in methods:
+                c = cells.get((task, m, s))
+                row.append(cell_text(c, letters.get(host_of(c), "") if len(letters) > 1 else "") if c else "—")
             for m, b in per_seed_pairs:
                 v = gaps[b].get(task, {}).get(m)
                 row.append(_signed(v["diff"][v["seeds"].index(s)], 0) if v and s in v["seeds"] else "—")
@@ -224,6 +229,9 @@ def markdown(payload: dict, name: str) -> str:
             notes.append("† = the last checkpoint of another config's run (the same training run, see `derived_from`)")
         if notes:
             lines += ["", "; ".join(notes) + "."]
+        if len(letters) > 1:
+            here = [c for (t, m, _), c in cells.items() if t == task and m in methods]
+            lines += ["", host_legend(letters, any(host_of(c) is None for c in here))]
         curves = {
             (m, s): c["selection"]["val_success"]
             for (t, m, s), c in cells.items()
@@ -319,6 +327,35 @@ def host_of(cell: dict) -> tuple | None:
     if not cpu:
         return None
     return tuple((k, cpu.get(k)) for k in ("cpu family", "model", "stepping", "torch_capability"))
+
+
+def host_letters(cells: list[dict]) -> dict[tuple, str]:
+    """A letter for each host type the cells trained on, in the order of the types themselves (so that a page
+    with the same types letters them alike), for the per-seed tables: a reader sees which pairs the same-host
+    section pools without reading the ledger."""
+    kinds = sorted({h for c in cells if (h := host_of(c)) is not None}, key=_host_key)
+    return {h: chr(ord("A") + i) for i, h in enumerate(kinds)}
+
+
+def _host_key(host: tuple) -> tuple:
+    """Numeric where the field is a number (CPU family 9 before 23), text otherwise."""
+    return tuple((0, int(v), "") if str(v).isdigit() else (1, 0, str(v)) for _, v in host)
+
+
+def host_legend(letters: dict[tuple, str], unrecorded: bool) -> str:
+    """The per-seed tables' key to their host letters (``unrecorded``: some cell predates the record)."""
+    names = []
+    for host, x in letters.items():
+        d = dict(host)
+        names.append(
+            f"[{x}] CPU family {d['cpu family']} model {d['model']} stepping {d['stepping']} ({d['torch_capability']})"
+        )
+    return (
+        "Host type each cell trained on (`machine.cpu_id`): "
+        + "; ".join(names)
+        + ("; no letter: not recorded" * unrecorded)
+        + "."
+    )
 
 
 def same_host_gaps(vs: dict, hosts: dict, tasks: list[str], m: str, b: str) -> tuple[list, int]:
