@@ -75,6 +75,21 @@ def test_power_analysis_pairs_by_seed_number():
     assert len(downstream_power.paired_gaps(report, "none")) == 3
     assert downstream_power.paired_gaps(report, "oracle") == []
 
+    # same_host: only the seeds whose two cells trained on one recorded host type (microcode aside)
+    def cell(method: str, seed: int, family: str | None, microcode: str = "0x1") -> dict:
+        cpu = {"cpu family": family, "model": "2", "stepping": "1", "microcode": microcode, "torch_capability": "AVX2"}
+        return {"task": "t", "method": method, "seed": seed, "machine": {"cpu_id": cpu} if family else {}}
+
+    report["cells"] = [
+        cell("dcoda", 1, "26"), cell("dmd", 1, "26", microcode="0x2"),  # one host type: kept
+        cell("dcoda", 3, "26"), cell("dmd", 3, "23"),  # two: dropped
+        cell("dcoda", 0, None), cell("none", 0, None),  # not recorded: dropped
+    ]  # fmt: skip
+    dmd = downstream_power.paired_gaps(report, "dmd", same_host=True)
+    assert [(s, round(g, 6)) for _, s, g in dmd] == [(1, 4.0)]
+    assert downstream_power.paired_gaps(report, "none", same_host=True) == []
+    assert len(downstream_power.paired_gaps(report, "none")) == 3
+
 
 def test_paired_tests_count_sides_and_reject_only_a_consistent_gap():
     sys.path.insert(0, str(ROOT / "benchmarks"))

@@ -832,9 +832,10 @@ def test_the_page_pools_the_pairs_from_one_host_type_apart(tmp_path):
         ("none", 3): (0.40, {}, 0.10), ("dcoda", 3): (0.60, machine("26"), 0.90),  # no record: out
         ("none", 4): (0.40, machine("26", microcode="0x1"), 0.20),
         ("dcoda", 4): (0.44, machine("26", microcode="0x2"), 0.25),  # a microcode update: in, +4 / +5
+        ("none", 5): (0.30, machine("26"), 0.10), ("dcoda", 5): (0.32, machine("26"), None),  # +2, no curve
     }  # fmt: skip
     for (method, seed), (rate, extra, late) in cells.items():
-        _write_cell(ledger, cfg, task, method, seed, rate, **extra, **curve(late))
+        _write_cell(ledger, cfg, task, method, seed, rate, **extra, **(curve(late) if late is not None else {}))
     results = tmp_path / "d.json"
     args = ["--config", "cpu64val", "--work-dir", str(tmp_path / "w"), "--results", str(results), "--plot", ""]
     assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
@@ -843,9 +844,10 @@ def test_the_page_pools_the_pairs_from_one_host_type_apart(tmp_path):
     header = next(r for r in lines[at:] if r.startswith("| gap |")).strip("| ").split(" | ")
     assert header[:3] == ["gap", "same-host pairs", "test: mean"] and header[5].startswith("late")
     row = next(r for r in lines[at:] if r.startswith("| dcoda − none |")).strip("| ").split(" | ")
-    # test: +10, +4 (mean +7, 2 / 0; t on 1 df: 7 / 3 = 2.33, p 0.258); late: +20, +5 (mean +12.5)
-    assert row[1:4] == ["2 of 5", "+7.0", "2 / 0 / 0"] and row[4].startswith("0.258 / ")
-    assert row[5:7] == ["+12.5", "2 / 0 / 0"]
+    # test: +10, +4, +2 (mean +5.3, 3 / 0; t on 2 df: 5.33 / 2.40 = 2.22, p 0.157); late: +20, +5 (mean +12.5,
+    # over the 2 pairs with a curve each: the late cell says it has fewer pairs than the test reading's count)
+    assert row[1:4] == ["3 of 6", "+5.3", "3 / 0 / 0"] and row[4].startswith("0.157 / ")
+    assert row[5:7] == ["+12.5 (2 pairs)", "2 / 0 / 0"]
     # the per-seed table letters each cell's host type (sorted: 23 / AVX512, 26 / AVX2, 26 / AVX512), so a
     # reader sees which pairs the section above pooled; a microcode update keeps the letter, no record has none
     at = lines.index(f"## {task}: per seed")

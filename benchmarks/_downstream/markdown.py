@@ -399,7 +399,9 @@ def same_host_section(payload: dict, gaps: dict, tasks: list[str], methods: list
                 row += ["—", "—", "—"]
                 continue
             r = paired_tests(d)
-            row += [_signed(r["mean"]), tally_text(r), f"{p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}"]
+            # the pair count is the test reading's: a reading with fewer (a cell without a curve) says so
+            n = f" ({len(d)} pairs)" if len(d) != len(diffs) else ""
+            row += [_signed(r["mean"]) + n, tally_text(r), f"{p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}"]
         rows.append(row)
     if not rows:
         return []
