@@ -772,10 +772,11 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
 
 
 def test_the_page_reads_the_image_sources_against_the_controls(tmp_path):
-    """With ``oracle`` or ``duplicate`` cells the page pairs each of the issue's image sources with them, each
-    control in a table of its own after the issue's gaps (the oracle: same perturbed poses, states and actions,
-    only the pixels differ; duplicate: as many frames, nothing relabelled), so the docs need not compute
-    "identity − duplicate" by hand; a variant with its own perturbations (``dcoda_k2``) is not paired with them."""
+    """With ``oracle``, ``duplicate`` or ``identity`` cells the page pairs each of the issue's image sources with
+    them, each control in a table of its own after the issue's gaps (the oracle: same perturbed poses, states and
+    actions, only the pixels differ; duplicate: as many frames, nothing relabelled; identity: relabelled, the
+    pixels unchanged), so the docs need not compute "identity − duplicate" by hand; a variant with its own
+    perturbations (``dcoda_k2``) is not paired with them, nor a pair whose reverse is already on the page."""
     ds = _load()
     ledger, task = tmp_path / "cells" / "cpu64val", "coordinated_lift_ball"
     cfg = ds.make_config(ds.build_parser().parse_args(["--config", "cpu64val"]))
@@ -789,12 +790,13 @@ def test_the_page_reads_the_image_sources_against_the_controls(tmp_path):
     assert ds.main([*args, "--ledger", str(ledger), "--report-only"]) == 0
     lines = results.with_suffix(".md").read_text().splitlines()
 
-    def table(first: str) -> tuple[list[str], list[str], list[str]]:
-        """The columns, the task's row and the pooled row of the gap table whose first gap is ``first``."""
+    def table(first: str) -> tuple[list[str], list[str], list[str] | None]:
+        """The columns, the task's row and the pooled row (None: under 2 pairs) of the table whose first gap is
+        ``first``."""
         at = next(i for i, r in enumerate(lines) if r.startswith(f"| task | {first} |"))
         body = [r.rstrip(" |").split(" | ") for r in lines[at + 2 :]]
         body = body[: next(i for i, r in enumerate(body) if not r[0].startswith("|"))]
-        return lines[at].rstrip(" |").split(" | ")[1:], body[0], next(r for r in body if r[0] == "| pooled")
+        return lines[at].rstrip(" |").split(" | ")[1:], body[0], next((r for r in body if r[0] == "| pooled"), None)
 
     issue, _, _ = table("dcoda − none")
     assert "dcoda − oracle" not in issue and "duplicate − none" in issue and "identity − duplicate" not in issue
@@ -806,6 +808,11 @@ def test_the_page_reads_the_image_sources_against_the_controls(tmp_path):
     assert columns == ["dcoda − duplicate", "identity − duplicate", "oracle − duplicate"]
     assert row[1:] == ["+14.0 ± 0.0 (2)", "+2.0 (1)", "+14.0 ± 6.0 (2)"]  # 36 − 22, 40 − 26; 24 − 22; 8, 20
     assert lines.index("Against `duplicate` (" + _part("markdown").CONTROLS["duplicate"] + "):") > 0
+    columns, row, pooled = table("dcoda − identity")
+    # Not oracle − identity: identity − oracle, the sign flipped, is in the oracle's table.
+    assert pooled is None and columns == ["dcoda − identity"]
+    assert row[1:] == ["+12.0 (1)"]  # 36 − 24
+    assert lines.index("Against `identity` (" + _part("markdown").CONTROLS["identity"] + "):") > 0
     per_seed = next(r for r in lines if r.startswith("| seed | none |"))
     assert "dcoda − oracle" in per_seed and "dcoda − duplicate" not in per_seed
 

@@ -79,6 +79,7 @@ def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list
 CONTROLS = {
     "oracle": "the true views at the same perturbed poses, states and actions: how much of a gap is the pixels",
     "duplicate": "the demos twice over, nothing relabelled: as many frames, so what is left is the relabelling",
+    "identity": "the same relabelled states and actions with the source images unchanged: what the new pixels add",
 }
 
 
@@ -86,14 +87,21 @@ def comparison_groups(methods: list[str]) -> list[tuple[str | None, list[tuple[s
     """The page's (method, base) pairs in tables: first the issue's two halves, every method against ``none``
     and each ``dcoda`` variant against its ``dmd`` twin (``dcoda_t3`` with ``dmd_t3``); then, per control that
     ran, the issue's image sources against it (titled by what the control isolates). Only the default
-    variants share the controls' perturbations and frame count, so only they are paired with them."""
+    variants share the controls' perturbations and frame count, so only they are paired with them. A pair
+    whose reverse an earlier control's table holds (``oracle − identity`` after ``identity − oracle``) is left
+    out: the same cells, the sign flipped."""
     main = [(m, "none") for m in methods if m != "none"] if "none" in methods else []
     for m in methods:
         if m.startswith("dcoda") and (twin := "dmd" + m[len("dcoda") :]) in methods:
             main.append((m, twin))
     groups: list[tuple[str | None, list[tuple[str, str]]]] = [(None, main)] if main else []
+    seen: set[tuple[str, str]] = set()
     for base, why in CONTROLS.items():
-        if base in methods and (pairs := [(m, base) for m in methods if m in SYNTHESIZERS and m != base]):
+        if base not in methods:
+            continue
+        pairs = [(m, base) for m in methods if m in SYNTHESIZERS and m != base and (base, m) not in seen]
+        seen.update(pairs)
+        if pairs:
             groups.append((f"Against `{base}` ({why})", pairs))
     return groups
 
