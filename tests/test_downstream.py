@@ -746,7 +746,7 @@ def test_the_summary_page_holds_every_number_the_docs_quote(tmp_path):
     # the gaps pooled over (task, seed) and tested: +14, +18 give t = 8 on 1 df, p = 1 - 2/pi atan 8 = 0.079;
     # a gap of one pair is not tested
     pooled = next(r for r in page.splitlines() if r.startswith("| pooled |"))
-    assert pooled.rstrip(" |").split(" | ")[1:] == ["2 / 0 / 0; p 0.079 / 0.500", "—", "—"]
+    assert pooled.rstrip(" |").split(" | ")[1:] == ["+16.0 (2): 2 / 0 / 0; p 0.079 / 0.500", "—", "—"]
     assert f"{task} / dmd seeds 1, 2" in page and "Not run in this config: identity" in page
     assert "identity" not in rows["task"]  # no column for a method without a cell
     # what the choice bought over the last checkpoint: only runs where it chose another (not dmd's seed 0)
@@ -803,7 +803,7 @@ def test_the_page_reads_the_image_sources_against_the_controls(tmp_path):
     columns, row, pooled = table("dcoda − oracle")
     assert columns == ["dcoda − oracle", "identity − oracle"]  # no dcoda_k2 − oracle, no duplicate − oracle
     assert row == [f"| {task}", "+0.0 ± 6.0 (2)", "−6.0 (1)"]  # +6 and −6; 24 − 30
-    assert pooled[1] == "1 / 1 / 0; p 1.000 / 1.000"
+    assert pooled[1] == "+0.0 (2): 1 / 1 / 0; p 1.000 / 1.000"
     columns, row, _ = table("dcoda − duplicate")
     assert columns == ["dcoda − duplicate", "identity − duplicate", "oracle − duplicate"]
     assert row[1:] == ["+14.0 ± 0.0 (2)", "+2.0 (1)", "+14.0 ± 6.0 (2)"]  # 36 − 22, 40 − 26; 24 − 22; 8, 20

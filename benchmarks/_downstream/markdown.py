@@ -55,14 +55,16 @@ def tally_text(tests: dict) -> str:
 
 
 POOLED_NOTE = (
-    "Pooled: every (task, seed) pair of the gap, the first method ahead / behind / level, and two-sided p of a "
-    "zero gap (paired t / Wilcoxon signed-rank); the page reads several gaps on two readings, so take p as rough."
+    "Pooled: every (task, seed) pair of the gap, its mean gap (pairs), the first method ahead / behind / level, "
+    "and two-sided p of a zero gap (paired t / Wilcoxon signed-rank); the page reads several gaps on two readings, "
+    "so take p as rough."
 )
 
 
 def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list[str] | None:
     """The gaps' row pooled over tasks: the per-task se's of a few seeds each say little on their own, and the
-    issue's target is read over the tasks, so the page tests the pooled pairs (None: no gap has 2 pairs)."""
+    issue's target is read over the tasks, so the page tests the pooled pairs (None: no gap has 2 pairs). Its
+    mean is printed too: the docs quote it, and computing it by hand from the per-seed table is how copies drift."""
     cells = []
     for m, b in pairs:
         diffs = [d for t in tasks if (v := vs[b].get(t, {}).get(m)) for d in v["diff"]]
@@ -70,7 +72,8 @@ def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list
             cells.append("—")
             continue
         r = paired_tests(diffs)
-        cells.append(f"{tally_text(r)}; p {p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}")
+        p = f"p {p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}"
+        cells.append(f"{_signed(r['mean'])} ({r['n']}): {tally_text(r)}; {p}")
     return None if all(c == "—" for c in cells) else ["pooled", *cells]
 
 
