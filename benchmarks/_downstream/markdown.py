@@ -54,6 +54,11 @@ def tally_text(tests: dict) -> str:
     return f"{tests['wins']} / {tests['losses']} / {tests['ties']}"
 
 
+def tests_p_text(tests: dict) -> str:
+    """``paired_tests``' two p-values, paired t / Wilcoxon, as the page's pooled rows and host tables print them."""
+    return f"{p_text(tests['t_p'])} / {p_text(tests['wilcoxon_p'])}"
+
+
 POOLED_NOTE = (
     "Pooled: every (task, seed) pair of the gap, its mean gap (pairs), the first method ahead / behind / level, "
     "and two-sided p of a zero gap (paired t / Wilcoxon signed-rank); the page reads several gaps on two readings, "
@@ -72,8 +77,7 @@ def pooled_row(vs: dict, tasks: list[str], pairs: list[tuple[str, str]]) -> list
             cells.append("—")
             continue
         r = paired_tests(diffs)
-        p = f"p {p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}"
-        cells.append(f"{_signed(r['mean'])} ({r['n']}): {tally_text(r)}; {p}")
+        cells.append(f"{_signed(r['mean'])} ({r['n']}): {tally_text(r)}; p {tests_p_text(r)}")
     return None if all(c == "—" for c in cells) else ["pooled", *cells]
 
 
@@ -412,7 +416,7 @@ def same_host_section(payload: dict, gaps: dict, tasks: list[str], methods: list
             r = paired_tests(d)
             # the pair count is the test reading's: a reading with fewer (a cell without a curve) says so
             n = f" ({len(d)} pairs)" if len(d) != len(diffs) else ""
-            row += [_signed(r["mean"]) + n, tally_text(r), f"{p_text(r['t_p'])} / {p_text(r['wilcoxon_p'])}"]
+            row += [_signed(r["mean"]) + n, tally_text(r), tests_p_text(r)]
         rows.append(row)
     if not rows:
         return []
