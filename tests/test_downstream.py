@@ -868,3 +868,85 @@ def test_the_page_pools_the_pairs_from_one_host_type_apart(tmp_path):
     legend = next(r for r in lines[at:] if r.startswith("Host type each cell trained on"))
     assert "[A] CPU family 23 model 2 stepping 1 (AVX512); [B] CPU family 26 model 2 stepping 1 (AVX2)" in legend
     assert legend.endswith("; no letter: not recorded.")
+
+
+def _pooled_cells(page: str) -> dict[tuple[str, str], str]:
+    """(reading, gap) -> its pooled cell, reading "test" above the page's late-validation section, "late" below;
+    the same-host table's rows keyed ("same host", gap) -> the row's test-reading cells joined by " | "."""
+    cells: dict[tuple[str, str], str] = {}
+    reading, header = "test", []
+    for line in page.splitlines():
+        if line.startswith("## A second reading"):
+            reading = "late"
+        elif line.startswith("## Same host type only"):
+            reading = "same host"
+        if not line.startswith("| "):
+            continue
+        row = [c.strip() for c in line.strip().strip("|").split("|")]
+        if row[0] in ("task", "gap"):
+            header = row
+        elif row[0] == "pooled":
+            cells |= {(reading, gap): cell for gap, cell in zip(header[1:], row[1:], strict=True)}
+        elif reading == "same host" and header[:1] == ["gap"]:
+            cells[(reading, row[0])] = " | ".join(row[1:5])
+    return cells
+
+
+# What docs/downstream.md and the README say of the committed `cpu64val` page, with the page's own text of it:
+# a cell landed in the ledger (pages regenerated) that moves one of these fails here until the prose follows.
+DOCS_QUOTES = [
+    (
+        "docs/downstream.md",
+        "identity − duplicate +8.0, ahead on 9 of 10 pairs (p 0.020)",
+        ("test", "identity − duplicate"),
+        "+8.0 (10): 9 / 1 / 0; p 0.020 /",
+    ),
+    (
+        "docs/downstream.md",
+        "**+7.6 above it on the late one**\n  (ahead on 9 of 10 pairs, none behind, p 0.001",
+        ("late", "dmd − identity"),
+        "+7.6 (10): 9 / 0 / 1; p 0.001 /",
+    ),
+    (
+        "docs/downstream.md",
+        "**+6.1** ± 2.0 (lift ball +7.5, lift tray +4.6; dcoda above none on 11 of 14 seeds; p 0.008 / 0.019)",
+        ("late", "dcoda − none"),
+        "+6.1 (14): 11 / 3 / 0; p 0.008 / 0.019",
+    ),
+    (
+        "docs/downstream.md",
+        "dcoda − dmd **−4.2** ± 1.6 (−3.9, −4.5; dmd ahead on 10 of 14, dcoda on 3; p 0.019 / 0.023)",
+        ("late", "dcoda − dmd"),
+        "−4.2 (14): 3 / 10 / 1; p 0.019 / 0.023",
+    ),
+    (
+        "docs/downstream.md",
+        "dcoda − none +4.2 (7 of 9 pairs; late +2.8)",
+        ("same host", "dcoda − none"),
+        "9 of 14 | +4.2 | 7 / 2 / 0 |",
+    ),
+    (
+        "README.md",
+        "same-host pairs only: dcoda − none +4.2, dcoda − dmd −2.0",
+        ("same host", "dcoda − dmd"),
+        "9 of 14 | −2.0 |",
+    ),
+    ("README.md", "+6.1 ± 2.0 and −4.2 ± 1.6", ("late", "dcoda − dmd"), "−4.2 (14):"),
+    ("README.md", "dcoda − none **+6.3** ± 2.6 paired by seed", ("test", "dcoda − none"), "+6.3 (14): 12 / 2 / 0;"),
+    ("README.md", "dcoda − dmd **−3.1** (not met", ("test", "dcoda − dmd"), "−3.1 (14):"),
+]
+
+
+@pytest.mark.parametrize(
+    ("doc", "quote", "key", "on_page"), DOCS_QUOTES, ids=[f"{q[0]}: {q[2][0]}, {q[2][1]}" for q in DOCS_QUOTES]
+)
+def test_the_docs_quote_the_committed_page(doc, quote, key, on_page):
+    """The few gaps the prose still quotes by hand (the rest it cites) are the committed page's: the page is
+    regenerated from the ledger whenever a cell lands, the prose is not."""
+    text = (ROOT / doc).read_text()
+    assert quote in text, f"{doc} no longer says {quote!r}: update DOCS_QUOTES with the prose"
+    cells = _pooled_cells((ROOT / "benchmarks" / "results" / "downstream_cpu64val.md").read_text())
+    assert key in cells, f"the cpu64val page has no {key} row"
+    assert f"{cells[key]} |".startswith(on_page), (
+        f"{doc} quotes {quote!r} but the cpu64val page's {key} now reads {cells[key]!r}: update the prose"
+    )
