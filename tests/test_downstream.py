@@ -13,6 +13,7 @@ lerobot-train → lerobot-eval path stays in the default run (tests/test_lerobot
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import importlib.util
 import json
@@ -892,6 +893,12 @@ def _pooled_cells(page: str) -> dict[tuple[str, str], str]:
     return cells
 
 
+@functools.cache
+def _committed_pooled_cells() -> dict[tuple[str, str], str]:
+    """The committed cpu64val page's cells, read once for every quote checked against them."""
+    return _pooled_cells((ROOT / "benchmarks" / "results" / "downstream_cpu64val.md").read_text())
+
+
 # What docs/downstream.md and the README say of the committed `cpu64val` page, with the page's own text of it:
 # a cell landed in the ledger (pages regenerated) that moves one of these fails here until the prose follows.
 DOCS_QUOTES = [
@@ -945,7 +952,7 @@ def test_the_docs_quote_the_committed_page(doc, quote, key, on_page):
     regenerated from the ledger whenever a cell lands, the prose is not."""
     text = (ROOT / doc).read_text()
     assert quote in text, f"{doc} no longer says {quote!r}: update DOCS_QUOTES with the prose"
-    cells = _pooled_cells((ROOT / "benchmarks" / "results" / "downstream_cpu64val.md").read_text())
+    cells = _committed_pooled_cells()
     assert key in cells, f"the cpu64val page has no {key} row"
     assert f"{cells[key]} |".startswith(on_page), (
         f"{doc} quotes {quote!r} but the cpu64val page's {key} now reads {cells[key]!r}: update the prose"
