@@ -910,9 +910,9 @@ DOCS_QUOTES = [
     ),
     (
         "docs/downstream.md",
-        "**+7.6 above it on the late one**\n  (ahead on 9 of 10 pairs, none behind, p 0.001",
+        "**+7.9 above it on the late one**\n  (ahead on 13 of 14 pairs, none behind, p < 0.001",
         ("late", "dmd − identity"),
-        "+7.6 (10): 9 / 0 / 1; p 0.001 /",
+        "+7.9 (14): 13 / 0 / 1; p 0.000 /",
     ),
     (
         "docs/downstream.md",
